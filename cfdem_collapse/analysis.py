@@ -30,8 +30,13 @@ GRAIN_TYPE = 1
 #: no number; 0.25 is below the flowing layer's ~0.4-0.5 and well above one
 #: isolated grain in a cell, 0.05).
 SOLID_FRACTION_THRESHOLD = 0.25
-#: Virtual cell edge (x and y) in particle diameters.
+#: Virtual cell edge (x and y) in particle diameters, and the number of cells
+#: in x over which the solid fraction is averaged.
 PROFILE_CELL = 1.0
+PROFILE_WINDOW = 3
+#: Columns without grains that the front may bridge (a gap of one cell is a
+#: hole in a thin tip, not a detachment).
+FRONT_GAP = 1
 
 SERIES_COLUMNS = ["t", "x_f", "y_t", "Ekx_p", "Eky_p", "E0", "n_p"]
 
@@ -68,7 +73,15 @@ def potential_energy(frame: Frame, rho_p: float, y_base: float, g: float = G) ->
 
 
 def profile(frame: Frame, scene: Scene) -> Profile:
-    """Flow-depth profile, front position and top height of one frame of grains."""
+    """Flow-depth profile, front position and top height of one frame of grains.
+
+    Solid volume is binned by particle centre on d_p x d_p cells over the full
+    width W, and averaged over PROFILE_WINDOW neighbouring columns in x (a
+    virtual cell of 3 d_p x d_p x W holds ~17 grains at rest, enough for a
+    stable threshold). h(x) is the top of the dense cells connected to the
+    bottom; the front is the furthest grain edge x + r of the run of touching
+    columns that starts at the wall (gaps of FRONT_GAP columns bridged).
+    """
     d = scene.d_p
     length, height, width = scene.size
     y_base = scene.particles.d_b * d
@@ -80,15 +93,19 @@ def profile(frame: Frame, scene: Scene) -> Profile:
     iy = np.clip((y / cell).astype(int), 0, ny - 1)
     solid = np.zeros((nx, ny))
     np.add.at(solid, (ix, iy), 4.0 / 3.0 * math.pi * r**3)
-    dense = solid / (cell * cell * width) >= SOLID_FRACTION_THRESHOLD
-    # Depth of each column: top of the dense cells connected to the bottom.
-    connected = np.cumprod(dense, axis=1).astype(bool)
-    n_dense = connected.sum(axis=1)
+    kernel = np.ones(PROFILE_WINDOW) / PROFILE_WINDOW
+    smoothed = np.apply_along_axis(np.convolve, 0, solid, kernel, mode="same")
+    dense = smoothed / (cell * cell * width) >= SOLID_FRACTION_THRESHOLD
+    n_dense = np.cumprod(dense, axis=1).sum(axis=1)  # dense cells connected to the bottom
     h = n_dense * cell
-    # Front: the contiguous run of touching columns starting at the wall x = 0.
-    touching = n_dense > 0
-    run = int(np.argmin(touching)) if not touching.all() else nx
-    in_run = (ix < run) & (iy < n_dense[ix])
+    # Front: the run of touching columns from the wall, bridging gaps of FRONT_GAP columns.
+    touching = np.flatnonzero(n_dense > 0)
+    run = 0
+    for i in touching:
+        if i > run + FRONT_GAP:
+            break
+        run = i + 1
+    in_run = (ix < run) & (iy < np.maximum(n_dense[ix], 1))
     front = float(np.max(x[in_run] + r[in_run])) if in_run.any() else 0.0
     at_wall = in_run & (ix == 0)
     top = float(np.max(y[at_wall] + r[at_wall])) if at_wall.any() else 0.0

@@ -12,39 +12,22 @@ formulation of J19 Appendix C.1 (eq. C.1a: the fluid sees eps grad p). "Facts"
 below refers to /work/shared/reference/cfdemcoupling-facts.md, which records
 what the solver reads and checks; section numbers are those of that file.
 
-Running OpenFOAM utilities on Debian (v1912, package ``openfoam``): the binaries
-are on PATH and need no library path, but every one of them reads the global
-``etc/controlDict`` and aborts ("Could not find mandatory etc entry ...
-'controlDict'") unless ``WM_PROJECT_DIR`` points at ``/usr/share/openfoam``.
-Sourcing ``/usr/share/openfoam/etc/bashrc`` sets that variable too but prints
-errors (it calls ``bin/foamEtcFile``, which Debian does not ship), so
-:func:`foam_env` sets the one variable instead. Open MPI refuses to start as
-root unless told, so as root the two OMPI_ALLOW_RUN_AS_ROOT* variables are set.
+How OpenFOAM utilities are run on Debian: see cfdem_collapse.solvers.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import stat
-import subprocess
-from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import jinja2
-
 from cfdem_collapse import physics, scaling
 from cfdem_collapse.scene import Scene
+from cfdem_collapse.templates import TEMPLATE_DIR, render, write_files
 
-#: Templates live next to the package: <repo>/case_templates.
-TEMPLATE_DIR = Path(__file__).resolve().parent.parent / "case_templates"
 #: Scripts rendered next to CFD/ (templates at the top of TEMPLATE_DIR).
 SCRIPT_TEMPLATES = ("Allrun.j2", "Allrun.parallel.j2")
-
-#: Debian's OpenFOAM v1912 project directory (holds etc/controlDict).
-DEBIAN_FOAM_DIR = Path("/usr/share/openfoam")
 
 #: Lower clip of the divided voidfraction model. Facts section 8.2 recommends
 #: 0.3-0.4 with divided (stiff drag and a diverging pressure equation below),
@@ -79,23 +62,6 @@ N_CORRECTORS = 4
 #: The box mesh is orthogonal, so no non-orthogonal correction (settlingTestMPI: 0).
 N_NON_ORTHOGONAL_CORRECTORS = 0
 
-#: Model added by cfd_context when physics.select_physics lacks it: the
-#: cfdemSolverPiso momentum equation has no gravity term, so p is the pressure
-#: in excess of hydrostatic and gradPForce carries no buoyancy; the hydrostatic
-#: buoyancy -rho_f V_p g must come from Archimedes (facts section 1.2; both
-#: tutorials use it). Without it grains would sink under their full weight.
-SOLVER_REQUIRED_MODELS = {
-    "Archimedes": "hydrostatic buoyancy -rho_f V_p g: cfdemSolverPiso has no gravity in the fluid, "
-    "so p excludes the hydrostatic part and gradPForce does not carry it (facts 1.2)",
-}
-
-#: Force models cfdemSolverPiso cannot run, and why (read in the CFDEMcoupling source).
-UNSUPPORTED_MODELS = {
-    "MeiLift": "MeiLift hard-sets treatForceExplicit true and offers no treatForceDEM switch, and "
-    "forceSubModel::readSwitches aborts on that without an explicitCouple model, which "
-    "cfdemSolverPiso forbids (facts 1.1, 8.9)",
-}
-
 #: Names of the mesh patches: the four walls and the periodic pair of the width z.
 WALL_PATCHES = ("left", "right", "bottom", "top")
 CYCLIC_PATCHES = ("front", "back")
@@ -103,14 +69,6 @@ CYCLIC_PATCHES = ("front", "back")
 
 class CfdCaseError(ValueError):
     """A scene that cannot be turned into a cfdemSolverPiso case (message says why)."""
-
-
-@dataclass(frozen=True)
-class ForceModel:
-    """A force model of couplingProperties and why the scene has it."""
-
-    name: str
-    reason: str
 
 
 # --- derived quantities -------------------------------------------------------
@@ -157,26 +115,12 @@ def processor_grid(n_procs: int, cells: tuple[int, int, int]) -> tuple[int, int,
     return (grid[0], grid[1], grid[2])
 
 
-def force_models(scene: Scene) -> list[ForceModel]:
-    """Force models of the scene: physics.select_physics, plus what the solver requires.
-
-    Raises CfdCaseError for a dry scene or for a model cfdemSolverPiso cannot run.
-    """
+def force_models(scene: Scene) -> list[physics.Model]:
+    """Force models of couplingProperties (physics.select_physics); CfdCaseError for a dry scene."""
     plan = physics.select_physics(scene)
     if not plan.fluid:
         raise CfdCaseError(f"scene {scene.name!r} has no CFD: {plan.reason}")
-    models = [ForceModel(m.name, m.reason) for m in plan.models]
-    for model in models:
-        if model.name in UNSUPPORTED_MODELS:
-            raise CfdCaseError(
-                f"scene {scene.name!r} selects {model.name} ({model.reason}), which cfdemSolverPiso "
-                f"cannot run: {UNSUPPORTED_MODELS[model.name]}"
-            )
-    names = {m.name for m in models}
-    for name, reason in SOLVER_REQUIRED_MODELS.items():
-        if name not in names:
-            models.append(ForceModel(name, reason))
-    return models
+    return list(plan.models)
 
 
 def cfd_context(scene: Scene) -> dict[str, Any]:
@@ -209,7 +153,11 @@ def cfd_context(scene: Scene) -> dict[str, Any]:
     n_cfd_steps = n_frames * write_every_cfd_steps
 
     p = scene.particles
-    tau_p = scaling.tau_viscous(p.d_p, p.rho_p, fluid.mu_f)
+    # particle response time: the shorter of the Stokes and the inertial one (J19 eqs. 6, 9)
+    tau_p = min(
+        scaling.tau_viscous(p.d_p, p.rho_p, fluid.mu_f),
+        scaling.tau_inertial(p.d_p, p.rho_p, fluid.rho_f),
+    )
     cell = n.cell_size * scene.d_p
     cell_to_particle_volume = cell**3 / (math.pi / 6.0 * p.d_p**3)
     names = [m.name for m in models]
@@ -272,14 +220,6 @@ def cfd_context(scene: Scene) -> dict[str, Any]:
 # --- rendering ----------------------------------------------------------------
 
 
-def _environment() -> jinja2.Environment:
-    return jinja2.Environment(
-        loader=jinja2.FileSystemLoader(TEMPLATE_DIR),
-        undefined=jinja2.StrictUndefined,
-        keep_trailing_newline=True,
-    )
-
-
 def cfd_templates() -> list[str]:
     """Template names (relative to TEMPLATE_DIR) that render_cfd renders."""
     cfd = sorted(str(p.relative_to(TEMPLATE_DIR)) for p in (TEMPLATE_DIR / "CFD").rglob("*.j2"))
@@ -299,58 +239,8 @@ def render_cfd(scene: Scene, case_dir: Path) -> list[Path]:
     if not physics.select_physics(scene).fluid:
         return []
     context = cfd_context(scene)
-    env = _environment()
-    rendered: dict[Path, str] = {}
-    for name in cfd_templates():
-        target = case_dir / name.removesuffix(".j2")
-        rendered[target] = env.get_template(name).render(context)
-    for target, text in rendered.items():
-        if target.exists() and target.read_text() != text:
-            raise FileExistsError(f"{target} exists with different content; refusing to overwrite it")
-    for target, text in rendered.items():
-        target.parent.mkdir(parents=True, exist_ok=True)
-        if not target.exists():
-            target.write_text(text)
+    written = write_files({case_dir / name.removesuffix(".j2"): render(name, context) for name in cfd_templates()})
+    for target in written:
         if target.parent == case_dir:
             target.chmod(target.stat().st_mode | stat.S_IXUSR | stat.S_IXGRP | stat.S_IXOTH)
-    return list(rendered)
-
-
-# --- running OpenFOAM utilities -----------------------------------------------
-
-
-def foam_env(base: dict[str, str] | None = None) -> dict[str, str]:
-    """Environment for OpenFOAM utilities (and mpirun) on this machine.
-
-    Starts from `base` (default os.environ). If WM_PROJECT_DIR is unset and
-    Debian's /usr/share/openfoam/etc/controlDict exists, sets WM_PROJECT_DIR to
-    it: that is all Debian's v1912 binaries need (see module docstring). An
-    OpenFOAM environment already sourced by the user is left as it is. As root,
-    adds Open MPI's OMPI_ALLOW_RUN_AS_ROOT(_CONFIRM)=1.
-    """
-    env = dict(os.environ if base is None else base)
-    if "WM_PROJECT_DIR" not in env and (DEBIAN_FOAM_DIR / "etc" / "controlDict").is_file():
-        env["WM_PROJECT_DIR"] = str(DEBIAN_FOAM_DIR)
-    if hasattr(os, "geteuid") and os.geteuid() == 0:
-        env.setdefault("OMPI_ALLOW_RUN_AS_ROOT", "1")
-        env.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-    return env
-
-
-def run_foam(args: Sequence[str | Path], case: Path, timeout: float | None = 600.0) -> subprocess.CompletedProcess[str]:
-    """Run an OpenFOAM utility (e.g. ["blockMesh"]) in the case directory `case`.
-
-    The command runs with cwd = case, the environment of foam_env(), stdin
-    closed (nothing can wait on input) and stdout/stderr captured as text. The
-    exit status is not checked: callers inspect returncode and output.
-    """
-    return subprocess.run(
-        [str(a) for a in args],
-        cwd=case,
-        env=foam_env(),
-        stdin=subprocess.DEVNULL,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        check=False,
-    )
+    return written

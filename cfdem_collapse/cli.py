@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shlex
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -18,7 +19,7 @@ from cfdem_collapse.scene import Fluid, Particles, Scene, SceneError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
 out = Console(width=140)
-err = Console(stderr=True)
+err = Console(stderr=True, soft_wrap=True)
 
 Regime_ = Annotated[Optional[str], typer.Option("--regime", help="free-fall | inertial | viscous")]
 Size_ = Annotated[Optional[str], typer.Option("--size", help="L | M | S (d_p = 5, 1, 0.2 mm)")]
@@ -133,9 +134,9 @@ def run(
                 render_case(scene, case)
         if dry_run:
             scene = Scene.load(case / "scene.toml")
-            out.print(f"engine: {choose_engine(scene, engine)}")
+            typer.echo(f"engine: {choose_engine(scene, engine)}")
             for command in liggghts_commands(case, scene, n_procs, resume):
-                out.print(f"(cd {command.cwd} && {' '.join(command.argv)})")
+                typer.echo(f"(cd {shlex.quote(str(command.cwd))} && {shlex.join(command.argv)})")
             return
         manifest = run_case(case, engine, n_procs, resume, force, err)
     except (SceneError, FileExistsError, RunError) as error:

@@ -7,20 +7,24 @@ A dump is a sequence of frames, each
 
 in one file or in one file per frame. Columns are found by the header's names,
 so any column order works. Frames are yielded one at a time (memory stays at
-one frame). The numeric block of a frame is parsed by numpy's C text parser
-(`np.fromstring(..., sep=" ")`): no library reads this format as a stream of
-frames (pandas.read_csv needs the header lines stripped first; see
-benchmarks/bench_dump_reader.py for the measured ratio).
+one frame). No library reads this format as a stream of
+frames, so this module memory-maps a file, splits it at its ITEM lines and
+hands each frame's numeric block to pandas.read_csv (C engine);
+benchmarks/bench_dump_reader.py measures the cost of the split against pandas
+reading the stripped bytes in one call.
 """
 
 from __future__ import annotations
 
+import io
+import mmap
 import re
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 
 class DumpFormatError(ValueError):
@@ -50,35 +54,51 @@ class Frame:
         return Frame(self.step, self.box, self.columns, self.data[mask])
 
 
-def _expect(stream: Iterator[bytes], tag: bytes, path: Path) -> bytes:
-    line = next(stream, b"")
-    if not line.startswith(tag):
-        raise DumpFormatError(f"{path}: expected {tag.decode()!r}, found {line[:60]!r}")
-    return line
+def _parse_block(block: bytes | memoryview, n_columns: int) -> np.ndarray:
+    """Numbers of a frame's atom lines, parsed by pandas' C CSV engine."""
+    table = pd.read_csv(io.BytesIO(block), sep=" ", header=None, engine="c", dtype=np.float64,
+                        usecols=range(n_columns))  # fmt: skip
+    return table.to_numpy()
+
+
+_TIMESTEP = b"ITEM: TIMESTEP"
 
 
 def read_file(path: Path) -> Iterator[Frame]:
-    """Yield the frames of one dump file in file order."""
-    with open(path, "rb") as handle:
-        lines = iter(handle)
-        for first in lines:
-            if not first.strip():
-                continue
-            if not first.startswith(b"ITEM: TIMESTEP"):
-                raise DumpFormatError(f"{path}: expected 'ITEM: TIMESTEP', found {first[:60]!r}")
-            step = int(next(lines))
-            _expect(lines, b"ITEM: NUMBER OF ATOMS", path)
-            n_atoms = int(next(lines))
-            _expect(lines, b"ITEM: BOX BOUNDS", path)
-            box = np.array([[float(v) for v in next(lines).split()[:2]] for _ in range(3)])
-            columns = tuple(_expect(lines, b"ITEM: ATOMS", path).decode().split()[2:])
-            block = b"".join(next(lines) for _ in range(n_atoms))
-            values = np.fromstring(block, sep=" ") if n_atoms else np.empty(0)  # noqa: NPY201 (text mode is supported)
-            if values.size != n_atoms * len(columns):
+    """Yield the frames of one dump file in file order.
+
+    The file is memory-mapped and split at its ITEM lines, so no Python loop
+    runs over atom lines; only one frame's array is held at a time.
+    """
+    if path.stat().st_size == 0:
+        return
+    with open(path, "rb") as handle, mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ) as data:
+        start = data.find(_TIMESTEP)
+        if start != 0 and data[:start].strip():
+            raise DumpFormatError(f"{path}: expected {_TIMESTEP.decode()!r} at the start")
+        while start != -1:
+            header = data.find(b"ITEM: ATOMS", start)
+            body = data.find(b"\n", header) + 1
+            end = data.find(_TIMESTEP, body)
+            lines = data[start:body].decode().splitlines()
+            try:
+                tags = [lines[0], lines[2], lines[4]]
+                if tags[1] != "ITEM: NUMBER OF ATOMS" or not tags[2].startswith("ITEM: BOX BOUNDS") or header < 0:
+                    raise ValueError
+                step, n_atoms = int(lines[1]), int(lines[3])
+                box = np.array([[float(v) for v in line.split()[:2]] for line in lines[5:8]])
+            except (ValueError, IndexError):
+                raise DumpFormatError(f"{path}: malformed frame header at byte {start}: {lines[:9]}") from None
+            columns = tuple(lines[8].split()[2:])
+            block = memoryview(data)[body : end if end != -1 else len(data)]
+            values = _parse_block(block, len(columns)) if n_atoms else np.empty((0, len(columns)))
+            block.release()
+            if values.shape != (n_atoms, len(columns)):
                 raise DumpFormatError(
-                    f"{path}, step {step}: {values.size} values for {n_atoms} atoms x {len(columns)} columns"
+                    f"{path}, step {step}: {values.shape} values for {n_atoms} atoms x {len(columns)} columns"
                 )
-            yield Frame(step, box, columns, values.reshape(n_atoms, len(columns)))
+            yield Frame(step, box, columns, values)
+            start = end
 
 
 _NUMBER = re.compile(r"(\d+)")
@@ -99,13 +119,13 @@ def dump_files(source: Path | str, pattern: str = "dump*") -> list[Path]:
     return files
 
 
-def read_frames(sources: Path | str | Iterable[Path]) -> Iterator[Frame]:
-    """Yield frames from a file, a folder of per-frame files, or a list of files, ordered by step.
+def read_frames(sources: Path | str | Iterable[Path], pattern: str = "dump*") -> Iterator[Frame]:
+    """Yield frames from a file, a folder of per-frame files (matching `pattern`), or a list of files.
 
     A frame written twice (a resumed run repeats the step it restarted from)
     is yielded once, the later copy winning.
     """
-    files = dump_files(sources) if isinstance(sources, (str, Path)) else list(sources)
+    files = dump_files(sources, pattern) if isinstance(sources, (str, Path)) else list(sources)
     pending: Frame | None = None
     for path in files:
         for frame in read_file(path):

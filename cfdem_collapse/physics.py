@@ -3,9 +3,11 @@
 "Simulate only the effects a scene calls for": a dry (or free-fall) scene runs
 DEM only, as J19 does for its free-fall cases (section 3.2); an immersed one
 runs CFD-DEM with the model-A set of J19 Appendix C (Di Felice drag, pressure
-gradient including buoyancy, viscous stress), and gets virtual mass or lift
-only where the density ratio or the particle Reynolds number makes them
-non-negligible.
+gradient, viscous stress) plus Archimedes buoyancy, and gets virtual mass only
+where the density ratio makes it non-negligible. Shear lift is flagged where
+the settling Reynolds number makes it matter, but cfdemSolverPiso cannot run
+CFDEM's MeiLift (it forces an explicit force, which the solver forbids), so it
+is reported, not modelled.
 """
 
 from __future__ import annotations
@@ -63,21 +65,29 @@ def select_physics(scene: Scene) -> PhysicsPlan:
     re = scaling.reynolds_number(p.d_p, p.rho_p, f.rho_f, f.mu_f)
     models = [
         Model("DiFeliceDrag", f"{regime.value} regime: drag couples grains and fluid (J19 eqs. C.10-C.12)"),
-        Model("gradPForce", "pressure gradient, buoyancy included (model A, J19 eq. C.2a)"),
+        Model("gradPForce", "pressure gradient of the flow (model A, J19 eq. C.2a)"),
         Model("viscForce", "divergence of the fluid stress (model A, J19 eq. C.2a)"),
+        Model(
+            "Archimedes",
+            "buoyancy -rho_f V_p g: cfdemSolverPiso has no gravity in the fluid, so its p excludes the "
+            "hydrostatic part and gradPForce does not carry it",
+        ),
     ]
     added_mass = C_VIRTUAL_MASS * f.rho_f / p.rho_p
     if added_mass > VIRTUAL_MASS_THRESHOLD:
         models.append(
             Model("virtualMassForce", f"added mass {added_mass:.2f} of the grain inertia > {VIRTUAL_MASS_THRESHOLD}")
         )
-    if re > LIFT_REYNOLDS_THRESHOLD:
-        models.append(Model("MeiLift", f"Re = {re:.3g} > {LIFT_REYNOLDS_THRESHOLD:g}: shear lift not negligible"))
     skipped = []
     if added_mass <= VIRTUAL_MASS_THRESHOLD:
         skipped.append(f"virtual mass ({added_mass:.2f} of grain inertia <= {VIRTUAL_MASS_THRESHOLD})")
     if re <= LIFT_REYNOLDS_THRESHOLD:
         skipped.append(f"lift (Re = {re:.3g} <= {LIFT_REYNOLDS_THRESHOLD:g})")
+    else:
+        skipped.append(
+            f"lift, although Re = {re:.3g} > {LIFT_REYNOLDS_THRESHOLD:g} makes it matter: "
+            "CFDEM's MeiLift cannot run in cfdemSolverPiso (WARNING)"
+        )
     reason = f"{regime.value} regime: CFD-DEM"
     if skipped:
         reason += "; not modelled: " + ", ".join(skipped)

@@ -10,38 +10,27 @@ content.
 from __future__ import annotations
 
 import math
-from functools import cache
 from pathlib import Path
 from typing import Any
 
-import jinja2
-
+from cfdem_collapse.cfd_case import cfd_context, render_cfd
 from cfdem_collapse.physics import PhysicsPlan, select_physics
 from cfdem_collapse.scaling import t_free_fall
 from cfdem_collapse.scene import POUR_HEIGHT_FACTOR, Scene
+from cfdem_collapse.templates import render, write_files
 
-TEMPLATES = Path(__file__).resolve().parent.parent / "case_templates"
 #: Where the release run writes its text dumps, relative to the case.
 DUMP_DIR = Path("DEM/post/dumps")
 #: Solid fraction expected after settling (J19 section 3.1 reports ~0.56) and
 #: the excess poured so that the settled column overtops h_i before trimming.
 EXPECTED_PACKING = 0.58
 POUR_EXCESS = 1.12
-#: Settling stage length in free-fall times of the pour height: enough for the
-#: kinetic energy to fall by several decades (measured on the coarse presets).
-SETTLE_FALL_TIMES = 6.0
+#: Settling stage length in free-fall times of the pour height: 4 leaves a
+#: kinetic energy of ~1e-13 J at h_i = 10 d_p (measured with LIGGGHTS 3.8).
+SETTLE_FALL_TIMES = 4.0
 #: Thermo lines (progress) per run and restart files per run.
 THERMO_LINES = 200
 RESTARTS = 10
-
-
-@cache
-def environment() -> jinja2.Environment:
-    return jinja2.Environment(
-        loader=jinja2.FileSystemLoader(TEMPLATES),
-        undefined=jinja2.StrictUndefined,
-        keep_trailing_newline=True,
-    )
 
 
 def _primes_above(start: int, count: int) -> list[int]:
@@ -56,8 +45,8 @@ def _primes_above(start: int, count: int) -> list[int]:
 
 def dem_context(scene: Scene) -> dict[str, Any]:
     """Template variables of the DEM scripts (SI units)."""
-    p, length_height_width = scene.particles, scene.size
-    length, height, width = length_height_width
+    p = scene.particles
+    length, height, width = scene.size
     classes = scene.diameter_classes
     mean_volume = sum(f * math.pi * d**3 / 6.0 for d, f in classes)
     d_b = p.d_b * p.d_p
@@ -65,7 +54,7 @@ def dem_context(scene: Scene) -> dict[str, Any]:
     fill_height = d_b + POUR_HEIGHT_FACTOR * scene.h_i
     settle_time = SETTLE_FALL_TIMES * t_free_fall(fill_height, p.rho_p, 0.0)
     n_steps = scene.n_steps
-    return {
+    context = {
         "seed": scene.numerics.seed,
         "seeds": _primes_above(10000 + 97 * scene.numerics.seed % 900000, len(classes) + 2),
         "d_p": p.d_p,
@@ -93,19 +82,19 @@ def dem_context(scene: Scene) -> dict[str, Any]:
         "thermo_interval": max(1, n_steps // THERMO_LINES),
         "restart_interval": max(1, n_steps // RESTARTS),
         "dump_pattern": str(DUMP_DIR.relative_to("DEM") / "dump.*.liggghts"),
-        "processors": "* * 1",
+        "processors": "1 1 *",  # split the periodic width: the column then spreads over all ranks
+        "coupled": False,
     }
-
-
-def write_file(path: Path, text: str) -> Path:
-    """Write `text` to `path` unless a different file is already there."""
-    if path.exists():
-        if path.read_text() != text:
-            raise FileExistsError(f"{path} exists with different content; refusing to overwrite it")
-        return path
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text)
-    return path
+    if select_physics(scene).fluid:
+        cfd = cfd_context(scene)
+        context.update(
+            coupled=True,
+            coupling_interval=cfd["coupling_interval"],
+            dem_force_fix=cfd["dem_force_fix"],
+            processors=cfd["processors"],
+            output_interval=cfd["write_every_dem_steps"],
+        )
+    return context
 
 
 def render_case(scene: Scene, case: Path) -> PhysicsPlan:
@@ -115,7 +104,9 @@ def render_case(scene: Scene, case: Path) -> PhysicsPlan:
         raise FileExistsError(f"{case} holds a different scene ({existing}); choose another --out")
     plan = select_physics(scene)
     context = dem_context(scene)
-    write_file(case / "scene.toml", scene.to_toml())
+    files = {case / "scene.toml": scene.to_toml()}
     for name in ("in.liggghts_init", "in.liggghts_run"):
-        write_file(case / "DEM" / name, environment().get_template(f"DEM/{name}.j2").render(context))
+        files[case / "DEM" / name] = render(f"DEM/{name}.j2", context)
+    write_files(files)
+    render_cfd(scene, case)
     return plan

@@ -25,11 +25,13 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeRemainingColumn
 
 from cfdem_collapse import __version__
 from cfdem_collapse.physics import select_physics
+from cfdem_collapse.render import dem_context
 from cfdem_collapse.scene import Scene
+from cfdem_collapse.solvers import mpi_env
 
 ENGINES = ("auto", "liggghts", "cfdem", "builtin")
 MANIFEST = "manifest.json"
@@ -53,7 +55,7 @@ class Command:
     name: str
     argv: list[str]
     cwd: Path
-    n_steps: int  # DEM steps this command integrates to (progress), 0 if unknown
+    n_steps: int  # DEM steps this command integrates (for progress)
     dt: float
 
 
@@ -77,15 +79,6 @@ class Manifest:
     @property
     def status(self) -> str | None:
         return self.data.get("status")
-
-
-def mpi_env() -> dict[str, str]:
-    """Environment for mpirun: Open MPI refuses root unless told (CI runs as root)."""
-    env = dict(os.environ)
-    if hasattr(os, "geteuid") and os.geteuid() == 0:
-        env.setdefault("OMPI_ALLOW_RUN_AS_ROOT", "1")
-        env.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-    return env
 
 
 def choose_engine(scene: Scene, engine: str) -> str:
@@ -136,11 +129,14 @@ def liggghts_commands(case: Path, scene: Scene, n_procs: int, resume: bool) -> l
         if mpirun is None:
             raise RunError(f"--np {n_procs} needs mpirun: apt-get install openmpi-bin")
         launcher = [mpirun, "-np", str(n_procs)]
+    # Line-buffered, so progress streams and a fatal LIGGGHTS error reaches the log.
+    exe_line = [*launcher, "stdbuf", "-oL", exe]
     dem = case / "DEM"
     commands = []
     if not (case / PACKING).exists():
-        commands.append(Command("packing", [*launcher, exe, "-in", "in.liggghts_init"], dem, 0, scene.dt))
-    run = [*launcher, exe, "-in", "in.liggghts_run"]
+        n_settle = dem_context(scene)["n_settle_steps"]
+        commands.append(Command("packing", [*exe_line, "-in", "in.liggghts_init"], dem, n_settle, scene.dt))
+    run = [*exe_line, "-in", "in.liggghts_run"]
     if resume:
         restart = latest_restart(case)
         if restart is None:
@@ -185,7 +181,7 @@ def _execute(command: Command, log: Path, on_progress: ProgressHook | None) -> t
                 sink.write(line)
                 if not version and (match := _VERSION.search(line)):
                     version = match.group(1)
-                if on_progress and command.n_steps and (row := _THERMO_ROW.match(line)):
+                if on_progress and (row := _THERMO_ROW.match(line)):
                     on_progress(int(row.group(1)) * command.dt, command.n_steps * command.dt)
             return process.wait(), version
         except KeyboardInterrupt:
@@ -272,19 +268,20 @@ def run_case(
 
 
 class _progress_bar:
-    """Rich progress bar over simulated time (with ETA); plain lines when not on a terminal."""
+    """Rich progress bar over simulated time, with ETA; plain lines every 10% when not on a terminal."""
 
     def __init__(self, console: Console, name: str) -> None:
         self.console, self.name = console, name
         self.progress = Progress(
-            TextColumn(f"{name}"),
+            TextColumn(name),
             BarColumn(),
             TextColumn("t = {task.fields[t]:.4g} / {task.total:.4g} s"),
             TimeRemainingColumn(),
             console=console,
             disable=not console.is_terminal,
         )
-        self.task = None
+        self.task: TaskID | None = None
+        self.start = time.perf_counter()
         self.last_decile = -1
 
     def __enter__(self) -> ProgressHook:
@@ -298,7 +295,9 @@ class _progress_bar:
         decile = int(10 * t / end)
         if not self.console.is_terminal and decile > self.last_decile:
             self.last_decile = decile
-            self.console.print(f"{self.name}: t = {t:.4g} / {end:.4g} s ({100 * t / end:.0f}%)")
+            elapsed = time.perf_counter() - self.start
+            eta = f", ETA {elapsed * (end - t) / t:.0f} s" if t > 0 else ""
+            self.console.print(f"{self.name}: t = {t:.4g} / {end:.4g} s ({100 * t / end:.0f}%{eta})")
 
     def __exit__(self, *exc: object) -> None:
         self.progress.__exit__(None, None, None)

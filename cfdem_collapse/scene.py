@@ -186,8 +186,10 @@ class Scene:
 
     @property
     def output_every(self) -> int:
-        """DEM steps between two output frames."""
-        return max(1, self.n_steps // self.numerics.n_frames)
+        """DEM steps between two output frames: a whole number of coupling intervals,
+        so that particle dumps and CFD time directories are written together."""
+        interval = self.numerics.coupling_interval
+        return max(interval, self.n_steps // self.numerics.n_frames // interval * interval)
 
     def replace(self, **sections: Any) -> Scene:
         """A copy with whole sections or their fields replaced, e.g. replace(particles={"d_p": 2e-3})."""

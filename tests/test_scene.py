@@ -91,10 +91,11 @@ def test_physics_selection_follows_regime() -> None:
     assert not dry.fluid and dry.models == ()
     assert "DEM only" in dry.reason
     wet = select_physics(presets.preset("viscous", "M"))
-    assert wet.fluid and wet.model_names == ["DiFeliceDrag", "gradPForce", "viscForce"]
-    # A fluid denser relative to the grains brings virtual mass in; a fast, weakly viscous one lift.
+    assert wet.fluid and wet.model_names == ["DiFeliceDrag", "gradPForce", "viscForce", "Archimedes"]
+    # A fluid denser relative to the grains brings virtual mass in; a fast, weakly viscous one flags lift.
     light = presets.preset("inertial", "M").replace(particles={"rho_p": 1500.0})
     assert "virtualMassForce" in select_physics(light).model_names
     coarse_water = presets.preset("inertial", "L").replace(fluid={"mu_f": 1e-3})
     assert coarse_water.regime is Regime.INERTIAL
-    assert "MeiLift" in select_physics(coarse_water).model_names
+    plan = select_physics(coarse_water)
+    assert "MeiLift" not in plan.model_names and "WARNING" in plan.reason and "Re = 55.9" in plan.reason

@@ -1,0 +1,1 @@
+"""Built-in CFD-DEM coupler: hosts LIGGGHTS in-process (see `dem_library`) and exchanges data like CFDEMcoupling."""
