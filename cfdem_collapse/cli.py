@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import shlex
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -14,7 +13,7 @@ from rich.table import Table
 from cfdem_collapse import presets, summary
 from cfdem_collapse.post import analyze_case
 from cfdem_collapse.render import render_case
-from cfdem_collapse.runner import RunError, choose_engine, liggghts_commands, run_case
+from cfdem_collapse.runner import RunError, choose_engine, engine_commands, load_case, run_case
 from cfdem_collapse.scene import Fluid, Particles, Scene, SceneError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
@@ -120,7 +119,9 @@ def run(
     scene_file: SceneFile_ = None,
     out_dir: Annotated[Optional[Path], typer.Option("--out", help="case folder (default: runs/<ID>-r<N>)")] = None,
     engine: Annotated[str, typer.Option("--engine", help="auto | liggghts | cfdem | builtin")] = "auto",
-    n_procs: Annotated[int, typer.Option("--np", help="MPI processes")] = 1,
+    n_procs: Annotated[
+        Optional[int], typer.Option("--np", help="MPI processes (DEM-only runs; CFD-DEM cases use their scene's)")
+    ] = None,
     resume: Annotated[bool, typer.Option("--resume", help="continue an interrupted run")] = False,
     force: Annotated[bool, typer.Option("--force", help="run again; old results move to archive/")] = False,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="print the command sequence only")] = False,
@@ -133,10 +134,11 @@ def run(
             if not (case / "scene.toml").exists():
                 render_case(scene, case)
         if dry_run:
-            scene = Scene.load(case / "scene.toml")
-            typer.echo(f"engine: {choose_engine(scene, engine)}")
-            for command in liggghts_commands(case, scene, n_procs, resume):
-                typer.echo(f"(cd {shlex.quote(str(command.cwd))} && {shlex.join(command.argv)})")
+            scene = load_case(case)
+            chosen = choose_engine(scene, engine)
+            typer.echo(f"engine: {chosen}")
+            for command in engine_commands(case, scene, chosen, n_procs, resume, dry_run=True):
+                typer.echo(command.shell())
             return
         manifest = run_case(case, engine, n_procs, resume, force, err)
     except (SceneError, FileExistsError, RunError) as error:

@@ -1,11 +1,12 @@
 """Run a rendered case with a solver engine, with progress, logs and a manifest.
 
 Engines: `liggghts` (DEM only, Debian's LIGGGHTS) for dry scenes; `cfdem`
-(CFDEMcoupling's cfdemSolverPiso) where it is installed. `auto` picks the
-first that fits the scene. Every command's output goes to logs/, every run
-is recorded in manifest.json (scene, versions, seed, command lines, wall
-times, exit status); nothing produced earlier is deleted: a finished case is
-not re-run unless forced, and then its results are moved to archive/<time>/.
+(CFDEMcoupling's cfdemSolverPiso, the steps of the case's Allrun) where it is
+installed. `auto` picks the first that fits the scene. Every command's output
+goes to logs/, every run is recorded in manifest.json (scene, versions, seed,
+command lines, wall times, exit status); nothing produced earlier is deleted:
+a finished case is not re-run unless forced, and then its results are moved
+to archive/<time>/.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import json
 import os
 import platform
 import re
+import shlex
 import shutil
 import signal
 import subprocess
@@ -28,24 +30,49 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeRemainingColumn
 
 from cfdem_collapse import __version__
+from cfdem_collapse.cfd_case import cfd_context
 from cfdem_collapse.physics import select_physics
 from cfdem_collapse.render import dem_context
 from cfdem_collapse.scene import Scene
-from cfdem_collapse.solvers import mpi_env
+from cfdem_collapse.solvers import foam_env
 
 ENGINES = ("auto", "liggghts", "cfdem", "builtin")
 MANIFEST = "manifest.json"
 PACKING = Path("DEM/post/packing.restart")
 RESTART_DIR = Path("DEM/post/restart")
-#: What a run produces (moved to archive/ by --force; the packing is kept).
+#: The DEM checkpoint cfdemSolverPiso writes at every CFD write time (CFD/constant/liggghtsCommands).
+CFDEM_RESTART = RESTART_DIR / "liggghts.restartCFDEM"
+#: Environment variable that makes the coupled DEM script start from CFDEM_RESTART.
+RESUME_ENV = "CFDEM_COLLAPSE_RESUME"
+#: What a run produces (moved to archive/ by --force; the packing and the mesh are kept).
 RUN_OUTPUTS = ("DEM/post/dumps", "DEM/post/restart", "logs", "post", "figures", MANIFEST)
 
 _THERMO_ROW = re.compile(r"^\s*(\d+)(\s+[-+0-9.eE]+)+\s*$")
+_FOAM_TIME = re.compile(r"^Time = ([-+0-9.eE]+)\s*$")
 _VERSION = re.compile(r"LIGGGHTS \(Version ([^)]*)\)")
 
 
 class RunError(RuntimeError):
     """A run that cannot start or did not finish; the message says why and what to do."""
+
+
+LineProgress = Callable[[str], float | None]
+
+
+def liggghts_progress(dt: float) -> LineProgress:
+    """Simulated time from a LIGGGHTS thermo row (step x dt; the release run starts at step 0)."""
+
+    def parse(line: str) -> float | None:
+        row = _THERMO_ROW.match(line)
+        return int(row.group(1)) * dt if row else None
+
+    return parse
+
+
+def foam_progress(line: str) -> float | None:
+    """Simulated time from an OpenFOAM solver's 'Time = t' line."""
+    match = _FOAM_TIME.match(line)
+    return float(match.group(1)) if match else None
 
 
 @dataclass
@@ -55,8 +82,14 @@ class Command:
     name: str
     argv: list[str]
     cwd: Path
-    n_steps: int  # DEM steps this command integrates (for progress)
-    dt: float
+    end_time: float = 0.0  # simulated time at the end of the command (for progress); 0: none
+    progress: LineProgress | None = None
+    env: dict[str, str] = field(default_factory=dict)  # added to the environment
+
+    def shell(self) -> str:
+        """The command as one copy-pasteable shell line."""
+        env = "".join(f"{k}={v} " for k, v in self.env.items())
+        return f"(cd {shlex.quote(str(self.cwd))} && {env}{shlex.join(self.argv)})"
 
 
 @dataclass
@@ -81,6 +114,13 @@ class Manifest:
         return self.data.get("status")
 
 
+def _which(name: str, hint: str) -> str:
+    exe = shutil.which(name)
+    if exe is None:
+        raise RunError(f"{name} not found on PATH: {hint}")
+    return exe
+
+
 def choose_engine(scene: Scene, engine: str) -> str:
     """Resolve `auto` and refuse an engine that cannot simulate the scene's physics."""
     if engine not in ENGINES:
@@ -89,79 +129,143 @@ def choose_engine(scene: Scene, engine: str) -> str:
     if engine == "auto":
         if not plan.fluid:
             return "liggghts"
-        if shutil.which("cfdemSolverPiso"):
-            return "cfdem"
-        engine = "builtin"
-    if engine == "liggghts" and plan.fluid:
+        return "cfdem" if shutil.which("cfdemSolverPiso") else "builtin"
+    if plan.fluid and engine == "liggghts":
         raise RunError(
             f"scene {scene.name} needs the fluid ({plan.reason}); engine 'liggghts' runs DEM only: "
             "use --engine cfdem (CFDEMcoupling) or --engine auto"
         )
-    if engine == "cfdem" and not shutil.which("cfdemSolverPiso"):
-        raise RunError(
-            "engine 'cfdem' needs CFDEMcoupling's cfdemSolverPiso on PATH (CFDEMcoupling-PUBLIC 3.8 built "
-            "against OpenFOAM-6; source its bashrc). It is not packaged by Debian."
-        )
-    if engine == "builtin":
-        raise RunError(
-            f"scene {scene.name} needs CFD-DEM ({plan.reason}), but CFDEMcoupling (cfdemSolverPiso) is not "
-            "on PATH and this version has no built-in coupler yet: install CFDEMcoupling or run a dry scene"
-        )
-    if engine == "cfdem":
-        raise RunError("engine 'cfdem' is rendered (Allrun) but not yet driven by `collapse run`: run ./Allrun")
+    if not plan.fluid and engine != "liggghts":
+        raise RunError(f"scene {scene.name} runs DEM only ({plan.reason}): use --engine liggghts or auto")
     return engine
 
 
 def latest_restart(case: Path) -> Path | None:
-    """Newest LIGGGHTS restart file of an interrupted run."""
+    """Newest LIGGGHTS restart file of an interrupted DEM-only run."""
     files = sorted((case / RESTART_DIR).glob("run.*.restart"), key=lambda p: int(p.name.split(".")[1]))
     return files[-1] if files else None
 
 
-def liggghts_commands(case: Path, scene: Scene, n_procs: int, resume: bool) -> list[Command]:
-    """The DEM-only command sequence: packing (unless done), then the release run."""
-    exe = shutil.which("liggghts")
-    if exe is None:
-        raise RunError("LIGGGHTS not found on PATH: apt-get install liggghts libliggghts3 (or `make setup`)")
-    launcher: list[str] = []
-    if n_procs > 1:
-        mpirun = shutil.which("mpirun")
-        if mpirun is None:
-            raise RunError(f"--np {n_procs} needs mpirun: apt-get install openmpi-bin")
-        launcher = [mpirun, "-np", str(n_procs)]
+def _mpi_launcher(n_procs: int) -> list[str]:
+    if n_procs == 1:
+        return []
+    return [_which("mpirun", "apt-get install openmpi-bin"), "-np", str(n_procs)]
+
+
+_LIGGGHTS_HINT = "apt-get install liggghts libliggghts3 (or `make setup`)"
+
+
+def _packing(case: Path, scene: Scene, n_procs: int) -> list[Command]:
+    """The packing run (pour, settle, trim), unless its restart file exists."""
+    if (case / PACKING).exists():
+        return []
     # Line-buffered, so progress streams and a fatal LIGGGHTS error reaches the log.
-    exe_line = [*launcher, "stdbuf", "-oL", exe]
+    argv = [*_mpi_launcher(n_procs), "stdbuf", "-oL", _which("liggghts", _LIGGGHTS_HINT), "-in", "in.liggghts_init"]
+    end = dem_context(scene)["n_settle_steps"] * scene.dt
+    return [Command("packing", argv, case / "DEM", end, liggghts_progress(scene.dt))]
+
+
+def liggghts_commands(case: Path, scene: Scene, n_procs: int, resume: bool) -> list[Command]:
+    """DEM-only sequence: packing (unless done), then the release run."""
+    commands = _packing(case, scene, n_procs)
     dem = case / "DEM"
-    commands = []
-    if not (case / PACKING).exists():
-        n_settle = dem_context(scene)["n_settle_steps"]
-        commands.append(Command("packing", [*exe_line, "-in", "in.liggghts_init"], dem, n_settle, scene.dt))
-    run = [*exe_line, "-in", "in.liggghts_run"]
+    run = [*_mpi_launcher(n_procs), "stdbuf", "-oL", _which("liggghts", _LIGGGHTS_HINT), "-in", "in.liggghts_run"]
     if resume:
         restart = latest_restart(case)
         if restart is None:
             raise RunError(f"{case}: nothing to resume (no restart file in {RESTART_DIR}); run without --resume")
         run += ["-var", "restart_file", str(restart.relative_to(dem))]
-    commands.append(Command("release", run, dem, scene.n_steps, scene.dt))
+    commands.append(Command("release", run, dem, scene.end_time, liggghts_progress(scene.dt)))
     return commands
+
+
+_CFDEM_HINT = (
+    "CFDEMcoupling-PUBLIC 3.8 (built against OpenFOAM-6) is not packaged by Debian: install it and source its "
+    "bashrc so that cfdemSolverPiso is on PATH, or run the scene with --engine builtin"
+)
+
+
+def cfdem_commands(case: Path, scene: Scene, resume: bool, require_solver: bool = True) -> list[Command]:
+    """The steps of the case's Allrun: mesh, packing, decomposition, cfdemSolverPiso, reconstruction.
+
+    The processor count is the scene's (numerics.n_procs), from which the
+    rendered decomposeParDict and LIGGGHTS `processors` grid derive. On resume
+    the solver starts from the latest CFD time (controlDict: startFrom
+    latestTime) and LIGGGHTS from the checkpoint written at that time.
+    """
+    solver = _which("cfdemSolverPiso", _CFDEM_HINT) if require_solver else "cfdemSolverPiso"
+    ctx = cfd_context(scene)
+    n = ctx["n_procs"]
+    cfd = case / "CFD"
+    commands = []
+    if not (cfd / "constant/polyMesh/points").exists():
+        commands += [Command("blockMesh", ["blockMesh"], cfd), Command("checkMesh", ["checkMesh"], cfd)]
+    commands += _packing(case, scene, n)
+    if n > 1 and not (cfd / "processor0").exists():
+        commands.append(Command("decomposePar", ["decomposePar"], cfd))
+    env = {}
+    if resume:
+        if not (case / CFDEM_RESTART).exists():
+            raise RunError(f"{case}: nothing to resume ({CFDEM_RESTART} missing); run without --resume")
+        env[RESUME_ENV] = "1"
+    solve = [*_mpi_launcher(n), solver, *(["-parallel"] if n > 1 else [])]
+    commands.append(Command("cfdemSolverPiso", solve, cfd, ctx["end_time"], foam_progress, env))
+    if n > 1:
+        commands.append(Command("reconstructPar", ["reconstructPar", "-noLagrangian"], cfd))
+    return commands
+
+
+def engine_commands(
+    case: Path, scene: Scene, engine: str, n_procs: int | None, resume: bool, dry_run: bool = False
+) -> list[Command]:
+    """The command sequence of a (resolved) engine for a case; dry_run does not require the solver."""
+    if engine == "liggghts":
+        return liggghts_commands(case, scene, n_procs or 1, resume)
+    if n_procs not in (None, scene.numerics.n_procs):
+        raise RunError(
+            f"--np {n_procs}: a CFD-DEM case runs on its scene's numerics.n_procs = {scene.numerics.n_procs} "
+            "(the mesh decomposition and the LIGGGHTS processor grid derive from it): render it with that count"
+        )
+    if engine == "cfdem":
+        return cfdem_commands(case, scene, resume, require_solver=not dry_run)
+    raise RunError(
+        f"scene {scene.name} needs CFD-DEM ({select_physics(scene).reason}), but cfdemSolverPiso is not on PATH "
+        "and this version has no built-in coupler yet: install CFDEMcoupling (--engine cfdem) or run a dry scene"
+    )
+
+
+def _cfd_time_dirs(case: Path) -> list[Path]:
+    """CFD output: time directories other than 0/, and processor*/ decompositions."""
+    cfd = case / "CFD"
+    if not cfd.is_dir():
+        return []
+    out = []
+    for path in cfd.iterdir():
+        try:
+            is_time = float(path.name) > 0
+        except ValueError:
+            is_time = False
+        if path.is_dir() and (is_time or path.name.startswith("processor") or path.name == "postProcessing"):
+            out.append(path)
+    return out
 
 
 def archive_outputs(case: Path) -> Path:
     """Move a previous run's outputs to archive/<UTC time>/ (never delete them)."""
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     target = case / "archive" / stamp
-    for rel in RUN_OUTPUTS:
-        src = case / rel
+    for src in [case / rel for rel in RUN_OUTPUTS] + _cfd_time_dirs(case):
         if src.exists():
-            (target / rel).parent.mkdir(parents=True, exist_ok=True)
-            src.rename(target / rel)
+            dst = target / src.relative_to(case)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            src.rename(dst)
     return target
 
 
 ProgressHook = Callable[[float, float], None]
 
 
-def _execute(command: Command, log: Path, on_progress: ProgressHook | None) -> tuple[int, str]:
+def _execute(command: Command, log: Path, on_progress: ProgressHook) -> tuple[int, str]:
     """Run one command, teeing its output to `log`; returns (exit status, solver version)."""
     version = ""
     with open(log, "w") as sink:
@@ -172,7 +276,7 @@ def _execute(command: Command, log: Path, on_progress: ProgressHook | None) -> t
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
             text=True,
-            env=mpi_env(),
+            env={**foam_env(), "PWD": str(command.cwd.resolve()), **command.env},
             start_new_session=True,
         )
         try:
@@ -181,8 +285,8 @@ def _execute(command: Command, log: Path, on_progress: ProgressHook | None) -> t
                 sink.write(line)
                 if not version and (match := _VERSION.search(line)):
                     version = match.group(1)
-                if on_progress and (row := _THERMO_ROW.match(line)):
-                    on_progress(int(row.group(1)) * command.dt, command.n_steps * command.dt)
+                if command.progress and (t := command.progress(line)) is not None:
+                    on_progress(t, command.end_time)
             return process.wait(), version
         except KeyboardInterrupt:
             os.killpg(process.pid, signal.SIGTERM)
@@ -193,41 +297,47 @@ def _execute(command: Command, log: Path, on_progress: ProgressHook | None) -> t
             raise
 
 
+def _check_state(case: Path, manifest: Manifest, resume: bool, force: bool) -> None:
+    if resume and force:
+        raise RunError("--resume and --force exclude each other")
+    if manifest.status == "finished" and not force:
+        raise RunError(f"{case} has a finished run; use --force to run again (results move to archive/)")
+    if manifest.status in ("running", "interrupted", "failed") and not (resume or force):
+        raise RunError(f"{case} has a {manifest.status} run; use --resume to continue it or --force to start over")
+
+
+def load_case(case: Path) -> Scene:
+    scene_file = case / "scene.toml"
+    if not scene_file.exists():
+        raise RunError(f"{case} is not a case folder (no scene.toml): render it with `collapse render`")
+    return Scene.load(scene_file)
+
+
 def run_case(
     case: Path,
     engine: str = "auto",
-    n_procs: int = 1,
+    n_procs: int | None = None,
     resume: bool = False,
     force: bool = False,
     console: Console | None = None,
 ) -> Manifest:
     """Run a rendered case folder to its end time; returns the manifest."""
     console = console or Console(stderr=True)
-    scene_file = case / "scene.toml"
-    if not scene_file.exists():
-        raise RunError(f"{case} is not a case folder (no scene.toml): render it with `collapse render`")
-    scene = Scene.load(scene_file)
+    scene = load_case(case)
     engine = choose_engine(scene, engine)
     manifest = Manifest.open(case)
-    if manifest.status == "finished" and not force:
-        raise RunError(f"{case} has a finished run; use --force to run again (results move to archive/)")
-    if resume and force:
-        raise RunError("--resume and --force exclude each other")
-    if manifest.status in ("running", "interrupted", "failed") and not (resume or force):
-        raise RunError(f"{case} has a {manifest.status} run; use --resume to continue it or --force to start over")
+    _check_state(case, manifest, resume, force)
     if force and manifest.status:
-        moved = archive_outputs(case)
-        console.print(f"previous results moved to {moved}")
+        console.print(f"previous results moved to {archive_outputs(case)}")
         manifest = Manifest.open(case)
-    commands = liggghts_commands(case, scene, n_procs, resume)
-    (case / "logs").mkdir(exist_ok=True)
-    (case / "DEM/post/dumps").mkdir(parents=True, exist_ok=True)
-    (case / RESTART_DIR).mkdir(parents=True, exist_ok=True)
+    commands = engine_commands(case, scene, engine, n_procs, resume)
+    for folder in ("logs", "DEM/post/dumps", RESTART_DIR):
+        (case / folder).mkdir(parents=True, exist_ok=True)
     manifest.data.update(
         {
             "scene": scene.to_dict(),
             "engine": engine,
-            "n_procs": n_procs,
+            "n_procs": n_procs or scene.numerics.n_procs,
             "seed": scene.numerics.seed,
             "dt": scene.dt,
             "end_time": scene.end_time,
@@ -239,9 +349,10 @@ def run_case(
     manifest.data.setdefault("commands", [])
     manifest.save()
     for command in commands:
-        log = case / "logs" / f"{command.name}{'_resumed' if resume and command.name == 'release' else ''}.log"
-        record = {"name": command.name, "argv": command.argv, "cwd": str(command.cwd), "log": str(log)}
-        record["started"] = datetime.now(timezone.utc).isoformat()
+        attempt = sum(c["name"] == command.name for c in manifest.data["commands"])
+        log = case / "logs" / f"{command.name}{f'.{attempt}' if attempt else ''}.log"
+        record = {"name": command.name, "argv": command.argv, "cwd": str(command.cwd), "env": command.env,
+                  "log": str(log), "started": datetime.now(timezone.utc).isoformat()}  # fmt: skip
         manifest.data["commands"].append(record)
         start = time.perf_counter()
         try:
@@ -251,7 +362,9 @@ def run_case(
             record.update(wall_time=time.perf_counter() - start, exit_status="interrupted")
             manifest.data["status"] = "interrupted"
             manifest.save()
-            raise RunError(f"interrupted during {command.name}; outputs kept; continue with `collapse run {case} --resume`")
+            raise RunError(
+                f"interrupted during {command.name}; outputs kept; continue with `collapse run {case} --resume`"
+            ) from None
         record.update(wall_time=time.perf_counter() - start, exit_status=status)
         if version:
             manifest.data["versions"]["liggghts"] = version

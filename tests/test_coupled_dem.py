@@ -10,6 +10,7 @@ integrates with zero fluid force, so the grains fall as if dry.
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 from pathlib import Path
@@ -61,3 +62,24 @@ def test_dem_scripts_run_in_liggghts(tmp_path: Path, regime: str, size: str) -> 
     # Zero fluid force standalone: the released grains only gain energy from gravity.
     dt = scene.dt * STANDALONE_STEPS
     assert np.abs(frames[-1]["vy"]).max() <= 9.81 * dt * 1.01
+
+
+def test_coupled_resume_starts_from_the_cfdem_checkpoint(tmp_path: Path) -> None:
+    """With CFDEM_COLLAPSE_RESUME=1 the coupled script reads the checkpoint writeLiggghts leaves."""
+    scene = presets.preset("inertial", "M", 6)
+    case = tmp_path / "IM"
+    render_case(scene, case)
+    liggghts(["-in", "in.liggghts_init", "-var", "n_settle", str(SETTLE_STEPS)], case / "DEM")
+    # What cfdemSolverPiso's writeLiggghts does at a write time: write_restart <path>/<writeName>.
+    driver = case / "CFD" / "in.first"
+    driver.write_text(f"include ../DEM/in.liggghts_run\nrun {STANDALONE_STEPS}\n"
+                      "write_restart ../DEM/post/restart/liggghts.restartCFDEM\n")  # fmt: skip
+    liggghts(["-in", "in.first"], case / "CFD")
+    again = case / "CFD" / "in.again"
+    again.write_text("include ../DEM/in.liggghts_run\nrun 10\n")
+    env = {**os.environ, "CFDEM_COLLAPSE_RESUME": "1"}
+    result = subprocess.run(["liggghts", "-in", "in.again"], cwd=case / "CFD", env=env, capture_output=True,
+                            text=True, timeout=120)  # fmt: skip
+    assert result.returncode == 0, result.stdout[-2000:]
+    first_row = re.search(r"^\s+Step.*\n\s+(\d+)\s", result.stdout, re.M)
+    assert int(first_row.group(1)) == STANDALONE_STEPS

@@ -1,0 +1,443 @@
+"""LIGGGHTS 3.8.0 (Debian's ``libliggghts.so.3``) hosted in-process through its C library API.
+
+This is the DEM half of the built-in CFD-DEM coupler. It drives LIGGGHTS the way CFDEMcoupling
+does: the DEM script defines ``fix couple/cfd`` and ``fix couple/cfd/force[/implicit]``, and at
+every coupling step the host reads the particle state (x, v, radius), writes the fluid's answer
+into the per-atom arrays that ``couple/cfd/force*`` registered (``dragforce``; with
+``/implicit`` also ``Ksl`` and ``uf``), then advances the DEM by ``couplingInterval`` steps.
+
+C API used (``library.h``; all symbols are exported unmangled by ``libliggghts.so.3``)::
+
+    void  lammps_open_no_mpi(int argc, char **argv, void **ptr)   # calls MPI_Init if needed
+    void  lammps_close(void *ptr)
+    void  lammps_file(void *ptr, const char *path)
+    char *lammps_command(void *ptr, const char *cmd)              # returns the command name, not owned
+    void *lammps_extract_global(void *ptr, const char *name)      # "dt", "natoms", "nlocal", "ntimestep"
+    void *lammps_extract_atom(void *ptr, const char *name)        # "x", "v", "radius", "type", "tag"
+    void *lammps_extract_fix(void *ptr, const char *id, int style, int type, int i, int j)
+
+Facts verified on this machine (LIGGGHTS 3.8.0, Debian 12; see tests/test_dem_library.py):
+
+* **Errors end the process.** ``Error::all``/``error->fix_error`` print ``ERROR: ...`` to the
+  screen/log files, call ``MPI_Finalize()`` and then C ``exit(1)``; ``Error::one`` calls
+  ``MPI_Abort``. A bad command therefore terminates the *hosting Python process* with exit status
+  1: no Python exception, no ``finally`` blocks, no Python ``atexit`` handlers (C stdio buffers
+  are flushed). The only trace is the ``ERROR:`` line in the ``-screen`` file. Hence: run the
+  coupled simulation in a child process (`run_isolated`) and let the parent report the error via
+  `screen_error`; optionally dry-run a script first the same way.
+* **Pass ``-screen <file>``, never ``-screen none``.** With ``none`` LIGGGHTS' ``screen`` is NULL and
+  several fixes ``fprintf(screen, ...)`` unconditionally (e.g. ``couple/cfd/force/implicit
+  CrankNicolson``), which segfaults.
+* **Relative paths** in scripts and commands (``log``, ``dump``, ``read_restart``, ``shell mkdir``)
+  are resolved against the *process* cwd. A coupled script is written to be run from ``CFD/`` (it
+  uses ``../DEM/...``), so every call that executes LIGGGHTS code (open, file, command, run, close)
+  is wrapped in ``os.chdir(cwd)`` ... ``os.chdir(back)``. This is process-global state: do not use
+  the class from several threads, and do not rely on the cwd in other threads meanwhile.
+* **Local atom order changes.** ``run N`` with ``pre yes`` (the default of the ``run`` command)
+  re-sorts atoms spatially during setup *every time*; during a run, atoms are re-sorted at the first
+  re-neighboring after every ``atom_modify sort Nfreq`` steps (default Nfreq = 1000), and lost
+  atoms are removed by moving the last atom into the hole. So arrays read before a ``run`` do not
+  match the local order after it. Within one exchange (read, then write, no ``run`` in between)
+  the order is stable, and the per-atom fix arrays (``dragforce``, ``Ksl``, ``uf`` are ``fix
+  property/atom``) are permuted together with the atoms, so values written before a run stay
+  attached to the right particle. Use `tags` to map local rows to particles.
+* **Pointers move.** Sorting (``avec->grow(0)`` when nlocal == nmax) and insertion reallocate the
+  per-atom arrays, so raw pointers are re-extracted on every call, and the accessors return copies.
+* **``x``/``v``/fix vector arrays are ``double**``** (row pointers into one contiguous
+  nmax x 3 block, ``memory->create``); scalars (``radius``, ``Ksl``) are ``double*``, ``type``/``tag``
+  are ``int*`` (tagint = int, bigint = int64 in this build). Contiguity is checked on each access.
+* **The coupling arrays exist as soon as the ``couple/cfd/force*`` fix is defined** (registered in
+  ``post_create``), before any ``run``, initialised to 0 for the atoms that exist; new atoms get 0.
+* **``run N pre no post no``** skips ``init()``+``setup()`` (no forced re-neighbor, no sort, no force
+  recomputation) and the timing summary. It is valid only if nothing changed since the previous
+  run (no new fix/compute/dump, no timestep change...). A trajectory in many ``pre no`` chunks is
+  bit-identical to one long run; ``pre yes`` chunks differ by round-off (re-sorting) and in the first
+  half-kick after each setup. `run` chooses ``pre yes`` automatically when a command or file was
+  issued since the last run.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import multiprocessing
+import os
+import re
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["Liggghts", "LiggghtsError", "find_library", "run_isolated", "screen_error"]
+
+#: Environment variable that overrides the library path.
+LIBRARY_ENV = "CFDEM_LIGGGHTS_LIB"
+_DEFAULT_LIBRARY = "/usr/lib/x86_64-linux-gnu/libliggghts.so.3"
+
+_ERROR_LINE = re.compile(r"^ERROR(?: on proc \d+)?: .*$", re.MULTILINE)
+
+T = TypeVar("T")
+
+
+class LiggghtsError(RuntimeError):
+    """A LIGGGHTS call that cannot be made, or a hosted LIGGGHTS that ended with an error."""
+
+
+def find_library() -> str:
+    """Path of the LIGGGHTS shared library: ``$CFDEM_LIGGGHTS_LIB``, else the Debian path, else ld's search."""
+    env = os.environ.get(LIBRARY_ENV)
+    if env:
+        return env
+    if Path(_DEFAULT_LIBRARY).exists():
+        return _DEFAULT_LIBRARY
+    found = ctypes.util.find_library("liggghts")
+    if found is None:
+        raise LiggghtsError(f"libliggghts not found: install libliggghts3 or set {LIBRARY_ENV}")
+    return found
+
+
+def screen_error(screen: Path) -> str | None:
+    """The first ``ERROR: ...`` line LIGGGHTS wrote to a screen/log file, or None."""
+    try:
+        text = Path(screen).read_text(errors="replace")
+    except OSError:
+        return None
+    match = _ERROR_LINE.search(text)
+    return match.group(0) if match else None
+
+
+_lib_cache: dict[str, ctypes.CDLL] = {}
+
+
+def _load(path: str) -> ctypes.CDLL:
+    if path in _lib_cache:
+        return _lib_cache[path]
+    # RTLD_GLOBAL: Open MPI's dlopen'ed components need libmpi's symbols globally visible.
+    lib = ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
+    vp, cp = ctypes.c_void_p, ctypes.c_char_p
+    lib.lammps_open_no_mpi.argtypes = [ctypes.c_int, ctypes.POINTER(cp), ctypes.POINTER(vp)]
+    lib.lammps_open_no_mpi.restype = None
+    lib.lammps_close.argtypes = [vp]
+    lib.lammps_close.restype = None
+    lib.lammps_file.argtypes = [vp, cp]
+    lib.lammps_file.restype = None
+    lib.lammps_command.argtypes = [vp, cp]
+    lib.lammps_command.restype = vp  # points into LIGGGHTS' own buffer: never freed by us
+    lib.lammps_extract_global.argtypes = [vp, cp]
+    lib.lammps_extract_global.restype = vp
+    lib.lammps_extract_atom.argtypes = [vp, cp]
+    lib.lammps_extract_atom.restype = vp
+    lib.lammps_extract_fix.argtypes = [vp, cp, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int]
+    lib.lammps_extract_fix.restype = vp
+    _lib_cache[path] = lib
+    return lib
+
+
+_DOUBLE = ctypes.sizeof(ctypes.c_double)
+
+
+class Liggghts:
+    """One LIGGGHTS instance hosted in this process (serial: one MPI rank, so local atoms = all atoms).
+
+    Parameters
+    ----------
+    cwd:
+        Directory that relative paths in scripts and commands are resolved against (``CFD/`` for a
+        CFDEM-style coupled script). The process cwd is switched to it around every LIGGGHTS call.
+    log:
+        File that receives LIGGGHTS' screen output (``-screen``): thermo, warnings and, before the
+        process dies, the ``ERROR:`` line (read it back with `screen_error`).
+    logfile:
+        LIGGGHTS ``-log`` file, or None for ``-log none`` (a script's ``log`` command still works).
+    args:
+        Further command-line arguments, e.g. ``["-var", "n", "10"]``.
+    library:
+        Path of ``libliggghts.so``; default `find_library`.
+
+    Array accessors return **copies** (float64 / int32) in the current **local order**; that order
+    is valid until the next `run`/`command`/`file`. `set_coupling` writes in that same order.
+    Calling any LIGGGHTS method with a script error terminates the process (see the module doc).
+    """
+
+    def __init__(
+        self,
+        cwd: Path,
+        log: Path,
+        *,
+        logfile: Path | None = None,
+        args: Sequence[str] = (),
+        library: str | None = None,
+    ) -> None:
+        self.cwd = Path(cwd).resolve()
+        self.log = Path(log).resolve()
+        self.logfile = None if logfile is None else Path(logfile).resolve()
+        self._lib = _load(library or find_library())
+        self._handle: ctypes.c_void_p | None = None
+        self._needs_setup = True  # a command/file since the last run -> next run must use "pre yes"
+        self._has_run = False  # the first run re-creates the coupling arrays (values written before are lost)
+        argv = ["liggghts", "-screen", str(self.log), "-log", "none" if self.logfile is None else str(self.logfile)]
+        argv += [str(a) for a in args]
+        c_argv = (ctypes.c_char_p * (len(argv) + 1))(*[a.encode() for a in argv], None)
+        handle = ctypes.c_void_p()
+        self.log.parent.mkdir(parents=True, exist_ok=True)
+        with self._in_cwd():
+            self._lib.lammps_open_no_mpi(len(argv), c_argv, ctypes.byref(handle))
+        if not handle.value:
+            raise LiggghtsError("lammps_open_no_mpi returned no instance")
+        self._handle = handle
+
+    # ---------------------------------------------------------------- lifecycle
+    def close(self) -> None:
+        """Destroy the instance (closes its screen/log files). MPI stays initialised for the process."""
+        if self._handle is not None:
+            with self._in_cwd():
+                self._lib.lammps_close(self._handle)
+            self._handle = None
+
+    def __enter__(self) -> Liggghts:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def closed(self) -> bool:
+        return self._handle is None
+
+    @contextmanager
+    def _in_cwd(self) -> Iterator[None]:
+        back = os.getcwd()
+        os.chdir(self.cwd)
+        try:
+            yield
+        finally:
+            os.chdir(back)
+
+    def _h(self) -> ctypes.c_void_p:
+        if self._handle is None:
+            raise LiggghtsError("LIGGGHTS instance is closed")
+        return self._handle
+
+    # ---------------------------------------------------------------- input
+    def file(self, path: Path | str) -> None:
+        """Execute an input script (a relative path is resolved against `cwd`)."""
+        self._needs_setup = True
+        with self._in_cwd():
+            self._lib.lammps_file(self._h(), str(path).encode())
+
+    def command(self, cmd: str) -> None:
+        """Execute one input line. An invalid command terminates the process (module doc)."""
+        self._needs_setup = True
+        self._command(cmd)
+
+    def _command(self, cmd: str) -> None:
+        with self._in_cwd():
+            self._lib.lammps_command(self._h(), cmd.encode())
+
+    def run(self, n_steps: int, *, pre: bool | None = None) -> None:
+        """Advance ``n_steps`` DEM steps with ``run N pre yes|no post no``.
+
+        ``pre=None`` (default): ``pre yes`` for the first run and after any `command`/`file`
+        (LIGGGHTS needs init+setup after changes), else ``pre no``: the cheap continuation that
+        reproduces one long run exactly. ``post no`` drops the timing breakdown from the screen file.
+        """
+        if n_steps < 0:
+            raise ValueError("n_steps must be >= 0")
+        if pre is None:
+            pre = self._needs_setup
+        self._command(f"run {int(n_steps)} pre {'yes' if pre else 'no'} post no")
+        self._needs_setup = False
+        self._has_run = True
+
+    # ---------------------------------------------------------------- globals
+    def _global(self, name: str, ctype: type[ctypes._SimpleCData]) -> Any:
+        ptr = self._lib.lammps_extract_global(self._h(), name.encode())
+        if not ptr:
+            raise LiggghtsError(f"no global {name!r}")
+        return ctypes.cast(ptr, ctypes.POINTER(ctype))[0]
+
+    @property
+    def n_atoms(self) -> int:
+        """Global number of atoms (bigint)."""
+        return int(self._global("natoms", ctypes.c_int64))
+
+    @property
+    def n_local(self) -> int:
+        """Atoms owned by this process (= `n_atoms` in serial); the length of every per-atom array."""
+        return int(self._global("nlocal", ctypes.c_int))
+
+    @property
+    def step(self) -> int:
+        """Current time step number (``ntimestep``)."""
+        return int(self._global("ntimestep", ctypes.c_int64))
+
+    @property
+    def dt(self) -> float:
+        """DEM time step (s in SI units)."""
+        return float(self._global("dt", ctypes.c_double))
+
+    # ---------------------------------------------------------------- per-atom views (private)
+    def _rows_view(self, ptr: int | None, what: str, ncol: int = 3) -> NDArray[np.float64]:
+        """A (nlocal, ncol) view on a ``double**`` whose rows are one contiguous block."""
+        if not ptr:
+            raise LiggghtsError(f"{what} is not available")
+        n = self.n_local
+        if n == 0:
+            return np.empty((0, ncol))
+        rows = ctypes.cast(ptr, ctypes.POINTER(ctypes.c_void_p))
+        first, last = rows[0], rows[n - 1]
+        if not first or last - first != (n - 1) * ncol * _DOUBLE:
+            raise LiggghtsError(f"{what}: rows are not one contiguous block")
+        return np.ctypeslib.as_array(ctypes.cast(first, ctypes.POINTER(ctypes.c_double)), shape=(n, ncol))
+
+    def _vec_view(self, ptr: int | None, what: str, ctype: type[ctypes._SimpleCData] = ctypes.c_double) -> NDArray[Any]:
+        if not ptr:
+            raise LiggghtsError(f"{what} is not available")
+        n = self.n_local
+        if n == 0:
+            return np.empty((0,), dtype=np.int32 if ctype is ctypes.c_int else np.float64)
+        return np.ctypeslib.as_array(ctypes.cast(ptr, ctypes.POINTER(ctype)), shape=(n,))
+
+    def _atom_ptr(self, name: str) -> int | None:
+        return self._lib.lammps_extract_atom(self._h(), name.encode())
+
+    def _fix_ptr(self, fix_id: str, vector: bool) -> int | None:
+        # style 1 = per-atom; type 2 = array (double**), 1 = vector (double*)
+        return self._lib.lammps_extract_fix(self._h(), fix_id.encode(), 1, 2 if vector else 1, 0, 0)
+
+    def atom_array(self, name: str, *, ncol: int = 3) -> NDArray[np.float64]:
+        """Copy of a ``double**`` per-atom array such as ``"x"``, ``"v"``, ``"f"``, ``"omega"``."""
+        return self._rows_view(self._atom_ptr(name), f"atom array {name!r}", ncol).copy()
+
+    def atom_vector(self, name: str, *, integer: bool = False) -> NDArray[Any]:
+        """Copy of a per-atom vector: ``double*`` (``"radius"``, ``"rmass"``) or ``int*`` (``"type"``, ``"id"``)."""
+        ctype = ctypes.c_int if integer else ctypes.c_double
+        return self._vec_view(self._atom_ptr(name), f"atom vector {name!r}", ctype).copy()
+
+    def write_atom_array(self, name: str, values: ArrayLike) -> None:
+        """Overwrite a ``double**`` per-atom array (e.g. ``"v"``) in local order; shape (n_local, 3)."""
+        view = self._rows_view(self._atom_ptr(name), f"atom array {name!r}")
+        arr = np.asarray(values, dtype=np.float64)
+        if arr.shape != view.shape:
+            raise ValueError(f"{name}: shape {arr.shape}, expected {view.shape}")
+        view[...] = arr
+
+    def fix_array(self, fix_id: str) -> NDArray[np.float64]:
+        """Copy of a per-atom vector property (``fix property/atom ... vector``), e.g. ``"dragforce"``, ``"uf"``."""
+        return self._rows_view(self._fix_ptr(fix_id, True), f"per-atom array of fix {fix_id!r}").copy()
+
+    def fix_vector(self, fix_id: str) -> NDArray[np.float64]:
+        """Copy of a per-atom scalar property (``fix property/atom ... scalar``), e.g. ``"Ksl"``."""
+        return self._vec_view(self._fix_ptr(fix_id, False), f"per-atom vector of fix {fix_id!r}").copy()
+
+    # ---------------------------------------------------------------- public state (copies)
+    def positions(self) -> NDArray[np.float64]:
+        """(n_local, 3) copy of x, local order."""
+        return self.atom_array("x")
+
+    def velocities(self) -> NDArray[np.float64]:
+        """(n_local, 3) copy of v, local order."""
+        return self.atom_array("v")
+
+    def radii(self) -> NDArray[np.float64]:
+        """(n_local,) copy of radius, local order."""
+        return self.atom_vector("radius")
+
+    def types(self) -> NDArray[np.int32]:
+        """(n_local,) copy of the atom types, local order."""
+        return self.atom_vector("type", integer=True)
+
+    def tags(self) -> NDArray[np.int32]:
+        """(n_local,) copy of the atom IDs, local order (row i of every array belongs to atom tags()[i])."""
+        return self.atom_vector("id", integer=True)
+
+    # ---------------------------------------------------------------- CFD -> DEM
+    def set_coupling(
+        self,
+        dragforce: ArrayLike,
+        ksl: ArrayLike | None = None,
+        uf: ArrayLike | None = None,
+    ) -> None:
+        """Write the fluid's answer into the ``couple/cfd/force*`` per-atom arrays, local order.
+
+        ``dragforce`` (n, 3) N: explicit force added to f every DEM step (both fix styles).
+        ``ksl`` (n,) kg/s and ``uf`` (n, 3) m/s: only with ``couple/cfd/force/implicit``, which adds
+        Ksl (uf - v) with the *current* v at every DEM step (or Crank-Nicolson in end_of_step).
+        The rows must be in the order of the arrays read since the last `run`.
+        """
+        if not self._has_run:
+            raise LiggghtsError(
+                "set_coupling before the first run: LIGGGHTS re-allocates and zeroes the couple/cfd/force* "
+                "arrays in the first run's init/setup, so call run(0) first"
+            )
+        n = self.n_local
+        targets: list[tuple[NDArray[np.float64], ArrayLike, tuple[int, ...], str]] = [
+            (self._rows_view(self._fix_ptr("dragforce", True), "dragforce (fix couple/cfd/force*)"), dragforce, (n, 3), "dragforce")
+        ]
+        if (ksl is None) != (uf is None):
+            raise ValueError("give both ksl and uf, or neither")
+        if ksl is not None and uf is not None:
+            targets.append((self._vec_view(self._fix_ptr("Ksl", False), "Ksl (fix couple/cfd/force/implicit)"), ksl, (n,), "ksl"))
+            targets.append((self._rows_view(self._fix_ptr("uf", True), "uf (fix couple/cfd/force/implicit)"), uf, (n, 3), "uf"))
+        values = []
+        for _, value, shape, name in targets:
+            arr = np.asarray(value, dtype=np.float64)
+            if arr.shape != shape:
+                raise ValueError(f"{name}: shape {arr.shape}, expected {shape}")
+            values.append(arr)
+        for (view, _, _, _), arr in zip(targets, values):
+            view[...] = arr
+
+
+# -------------------------------------------------------------------- process isolation
+def _child(func: Callable[..., T], args: tuple[Any, ...], conn: Any) -> None:
+    try:
+        result = func(*args)
+    except BaseException as exc:  # a Python error in the child: send it back
+        conn.send((False, repr(exc)))
+        raise SystemExit(2) from None
+    conn.send((True, result))
+
+
+def run_isolated(
+    func: Callable[..., T],
+    *args: Any,
+    screens: Sequence[Path] = (),
+    timeout: float | None = None,
+) -> T:
+    """Call ``func(*args)`` in a fresh (``spawn``) child process and return its picklable result.
+
+    Use it to host LIGGGHTS safely: if LIGGGHTS exits or aborts the child on a script error, this
+    raises `LiggghtsError` carrying the ``ERROR:`` line found in ``screens`` (the ``log``/screen files
+    the child's `Liggghts` instances write) and the exit status, instead of killing the caller.
+    ``func`` must be importable (module level). ``spawn`` is used because forking a process in
+    which MPI is initialised is unsafe with Open MPI.
+    """
+    ctx = multiprocessing.get_context("spawn")
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child, args=(func, args, child))
+    proc.start()
+    child.close()
+    try:
+        got: tuple[bool, Any] | None = None
+        if parent.poll(timeout):
+            try:
+                got = parent.recv()
+            except EOFError:
+                got = None  # the child died without sending (LIGGGHTS exit/abort, crash)
+        proc.join(None if got is not None else 5 if timeout is not None else None)
+        if proc.is_alive():
+            proc.kill()
+            proc.join()
+            raise LiggghtsError(f"hosted LIGGGHTS did not finish within {timeout} s")
+    finally:
+        parent.close()
+    if got is not None and got[0]:
+        return got[1]
+    message = next((m for m in (screen_error(s) for s in screens) if m), None)
+    if got is not None:
+        raise LiggghtsError(f"hosted run raised {got[1]}")
+    raise LiggghtsError(f"hosted LIGGGHTS ended the process (exit status {proc.exitcode}): {message or 'no ERROR line'}")
