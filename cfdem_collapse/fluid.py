@@ -140,8 +140,15 @@ def _polymesh(root: Path) -> Path:
     return root / "constant" / "polyMesh"
 
 
-@lru_cache(maxsize=64)
 def _cell_count(polymesh: Path) -> int:
+    """Cells of a polyMesh (cached per owner file and modification time)."""
+    owner = polymesh / "owner"
+    return _cell_count_of(owner, owner.stat().st_mtime_ns)
+
+
+@lru_cache(maxsize=64)
+def _cell_count_of(owner_file: Path, _mtime: int) -> int:
+    polymesh = owner_file.parent
     note = str(FoamFile(polymesh / "owner")["FoamFile"].get("note", ""))
     if match := _N_CELLS.search(note):
         return int(match.group(1))
@@ -191,12 +198,19 @@ def polymesh_cell_volumes(polymesh: Path) -> np.ndarray:
     return volumes
 
 
-@lru_cache(maxsize=64)
 def _cell_proc_addressing(processor: Path) -> np.ndarray:
+    """Global index of each local cell of a processor mesh (cached per file and modification time)."""
     path = _polymesh(processor) / "cellProcAddressing"
     if not path.is_file():
         raise FluidOutputError(f"{path} is missing: decompose with decomposePar, which writes it")
-    return np.asarray(FoamFile(path)[None], dtype=np.int64)
+    return _read_labels(path, path.stat().st_mtime_ns)
+
+
+@lru_cache(maxsize=64)
+def _read_labels(path: Path, _mtime: int) -> np.ndarray:
+    labels = np.asarray(FoamFile(path)[None], dtype=np.int64)
+    labels.flags.writeable = False
+    return labels
 
 
 def _global_cell_count(cfd: Path, procs: Sequence[Path]) -> int:
@@ -266,7 +280,10 @@ def read_field(cfd: Path, name: str, time: FoamTime) -> np.ndarray:
     """Field `name` at `time` in global cell order, from the top level or assembled from processor*/."""
     if not time.decomposed:
         return read_internal_field(cfd / time.name / name)
-    pieces = [(p, read_internal_field(p / time.name / name, len(_cell_proc_addressing(p)))) for p in processor_dirs(cfd)]
+    pieces = [
+        (proc, read_internal_field(proc / time.name / name, len(_cell_proc_addressing(proc))))
+        for proc in processor_dirs(cfd)
+    ]
     return _assemble(cfd, pieces)
 
 
@@ -344,13 +361,9 @@ def match_times(frame_times: np.ndarray, cfd_times: np.ndarray, tolerance: float
     frame_times, cfd_times = np.asarray(frame_times, float), np.asarray(cfd_times, float)
     if len(cfd_times) == 0:
         return np.full(len(frame_times), -1)
-    order = np.argsort(cfd_times)
-    sorted_times = cfd_times[order]
-    right = np.clip(np.searchsorted(sorted_times, frame_times), 1, len(sorted_times) - 1) if len(sorted_times) > 1 else np.zeros(len(frame_times), int)
-    left = np.maximum(right - 1, 0)
-    nearest = np.where(np.abs(sorted_times[left] - frame_times) <= np.abs(sorted_times[right] - frame_times), left, right)
-    index = order[nearest]
-    return np.where(np.abs(cfd_times[index] - frame_times) <= tolerance, index, -1)
+    distance = np.abs(frame_times[:, None] - cfd_times[None, :])  # frames x CFD times: both a few hundred
+    nearest = np.argmin(distance, axis=1)
+    return np.where(distance[np.arange(len(frame_times)), nearest] <= tolerance, nearest, -1)
 
 
 def merge_fluid_energies(table: pd.DataFrame, case: Path | str, scene: Scene) -> pd.DataFrame:
@@ -385,7 +398,7 @@ def read_foam_vtk(path: Path | str) -> pyvista.UnstructuredGrid:
 
     data = pyvista.read(str(path))
     if isinstance(data, pyvista.MultiBlock):
-        if "internal" not in data.keys():
+        if "internal" not in data.keys():  # noqa: SIM118 (MultiBlock.__contains__ tests blocks, not names)
             raise FluidOutputError(f"{path}: multiblock without an 'internal' block: {data.keys()}")
         data = data["internal"]
     if not isinstance(data, pyvista.UnstructuredGrid):
@@ -395,7 +408,7 @@ def read_foam_vtk(path: Path | str) -> pyvista.UnstructuredGrid:
 
 def vtk_cell_fields(mesh: pyvista.DataSet) -> dict[str, np.ndarray]:
     """Cell data of a VTK mesh as float64 arrays ((n_cells,) or (n_cells, k))."""
-    return {name: np.asarray(mesh.cell_data[name], dtype=np.float64) for name in mesh.cell_data.keys()}
+    return {name: np.asarray(mesh.cell_data[name], dtype=np.float64) for name in mesh.cell_data}
 
 
 def foam_vtk_series(vtk_dir: Path | str) -> list[tuple[float, Path]]:
@@ -403,12 +416,20 @@ def foam_vtk_series(vtk_dir: Path | str) -> list[tuple[float, Path]]:
 
     Times come from the ``<case>.vtm.series`` / ``<case>.vtk.series`` index
     that foamToVTK writes (full precision; the files' own TimeValue is Float32).
+    v1912's legacy index names its files "_<index>" instead of
+    "<case>_<index>.vtk"; such names are completed from the index's own name.
     """
     vtk_dir = Path(vtk_dir)
     out = []
     for index in sorted(vtk_dir.glob("*.series")):
+        base, extension = Path(index.stem).stem, Path(index.stem).suffix  # CFD.vtk.series -> CFD, .vtk
         for entry in json.loads(index.read_text())["files"]:
-            out.append((float(entry["time"]), vtk_dir / entry["name"]))
+            path = vtk_dir / entry["name"]
+            if not path.is_file() and (vtk_dir / f"{base}{entry['name']}{extension}").is_file():
+                path = vtk_dir / f"{base}{entry['name']}{extension}"
+            if not path.is_file():
+                raise FluidOutputError(f"{index}: lists {entry['name']!r}, which is not in {vtk_dir}")
+            out.append((float(entry["time"]), path))
     if not out:
         raise FluidOutputError(f"{vtk_dir}: no *.series index (is it a foamToVTK folder?)")
     return sorted(out, key=lambda item: item[0])
@@ -447,7 +468,7 @@ def read_particle_vtk(path: Path | str) -> Frame:
     data = pyvista.read(str(path))
     columns: list[str] = ["x", "y", "z"]
     arrays: list[np.ndarray] = [np.asarray(data.points, dtype=np.float64)]
-    for name in data.point_data.keys():
+    for name in data.point_data:
         values = np.asarray(data.point_data[name], dtype=np.float64)
         if values.ndim == 1:
             columns.append(name)
@@ -461,7 +482,8 @@ def read_particle_vtk(path: Path | str) -> Frame:
     box_file = _bounding_box(path)
     bounds = pyvista.read(str(box_file)).bounds if box_file.is_file() else data.bounds
     box = np.asarray(bounds, dtype=np.float64).reshape(3, 2)
-    return Frame(_step_of(path), box, tuple(columns), np.hstack(arrays) if len(data.points) else np.empty((0, len(columns))))
+    values = np.hstack(arrays) if len(data.points) else np.empty((0, len(columns)))
+    return Frame(_step_of(path), box, tuple(columns), values)
 
 
 def read_particle_vtk_frames(folder: Path | str, pattern: str = "*.vtk") -> Iterator[Frame]:

@@ -56,7 +56,7 @@ def test_missing_solver_is_named(tmp_path: Path) -> None:
     env = dict(os.environ, PATH=str(Path(sys.executable).parent))
     result = collapse("run", str(case), env=env)
     assert result.returncode != 0
-    assert "LIGGGHTS not found" in result.stderr and "apt-get install liggghts" in result.stderr
+    assert "liggghts not found on PATH" in result.stderr and "apt-get install liggghts" in result.stderr
 
 
 def test_failing_solver_keeps_outputs(packed: Path, tmp_path: Path) -> None:

@@ -13,7 +13,7 @@ C API used (``library.h``; all symbols are exported unmangled by ``libliggghts.s
     void  lammps_file(void *ptr, const char *path)
     char *lammps_command(void *ptr, const char *cmd)              # returns the command name, not owned
     void *lammps_extract_global(void *ptr, const char *name)      # "dt", "natoms", "nlocal", "ntimestep"
-    void *lammps_extract_atom(void *ptr, const char *name)        # "x", "v", "radius", "type", "tag"
+    void *lammps_extract_atom(void *ptr, const char *name)        # "x", "v", "f", "radius", "type", "id"
     void *lammps_extract_fix(void *ptr, const char *id, int style, int type, int i, int j)
 
 Facts verified on this machine (LIGGGHTS 3.8.0, Debian 12; see tests/test_dem_library.py):
@@ -25,6 +25,8 @@ Facts verified on this machine (LIGGGHTS 3.8.0, Debian 12; see tests/test_dem_li
   are flushed). The only trace is the ``ERROR:`` line in the ``-screen`` file. Hence: run the
   coupled simulation in a child process (`run_isolated`) and let the parent report the error via
   `screen_error`; optionally dry-run a script first the same way.
+* **The screen file is buffered and never closed** by ``lammps_close`` (serial case); `close` and
+  `flush` call C ``fflush(NULL)`` so it can be read back; ``exit(1)`` on an error flushes it too.
 * **Pass ``-screen <file>``, never ``-screen none``.** With ``none`` LIGGGHTS' ``screen`` is NULL and
   several fixes ``fprintf(screen, ...)`` unconditionally (e.g. ``couple/cfd/force/implicit
   CrankNicolson``), which segfaults.
@@ -46,13 +48,24 @@ Facts verified on this machine (LIGGGHTS 3.8.0, Debian 12; see tests/test_dem_li
 * **``x``/``v``/fix vector arrays are ``double**``** (row pointers into one contiguous
   nmax x 3 block, ``memory->create``); scalars (``radius``, ``Ksl``) are ``double*``, ``type``/``tag``
   are ``int*`` (tagint = int, bigint = int64 in this build). Contiguity is checked on each access.
-* **The coupling arrays exist as soon as the ``couple/cfd/force*`` fix is defined** (registered in
-  ``post_create``), before any ``run``, initialised to 0 for the atoms that exist; new atoms get 0.
+* **Coupling arrays and the first run.** ``dragforce``/``Ksl``/``uf`` exist (and can be read) as soon
+  as the ``couple/cfd/force*`` fix is defined, but the *first* run's init/setup re-allocates them
+  (the pointer changes) and resets them to 0: values written before the first ``run`` are lost.
+  After it they persist across ``run`` calls (``pre yes`` or ``no``) and travel with the atoms;
+  atoms created later start at 0. `set_coupling` therefore refuses to write before this wrapper
+  has issued a run: call ``run(0)`` once after the script (harmless if the script ends in ``run 0``).
+* **One instance per process is advisable.** Instances can be opened one after another (or even
+  side by side) and give correct results, but every instance after the first prints ~240
+  ``WARNING! Style collision detected!`` lines to stderr (the granular model registry is global);
+  MPI_Init happens once per process (~0.3 s), later opens cost ~0.1 s. ``MPI_Finalize`` is never
+  called by ``lammps_close``; the process still exits cleanly.
 * **``run N pre no post no``** skips ``init()``+``setup()`` (no forced re-neighbor, no sort, no force
   recomputation) and the timing summary. It is valid only if nothing changed since the previous
   run (no new fix/compute/dump, no timestep change...). A trajectory in many ``pre no`` chunks is
-  bit-identical to one long run; ``pre yes`` chunks differ by round-off (re-sorting) and in the first
-  half-kick after each setup. `run` chooses ``pre yes`` automatically when a command or file was
+  bit-identical to one long run (verified with 768 colliding grains, 2000 steps, even with
+  ``atom_modify sort 1 0.0``). ``pre yes`` chunks are a different integrator: setup re-sorts and
+  re-evaluates every force with the full-step v (the loop uses the half-step v in dissipative
+  contact and Ksl forces), and costs ~1 ms per call for 2000 grains. `run` chooses ``pre yes`` automatically when a command or file was
   issued since the last run.
 """
 
@@ -66,12 +79,12 @@ import re
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Self, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["Liggghts", "LiggghtsError", "find_library", "run_isolated", "screen_error"]
+__all__ = ["Liggghts", "LiggghtsError", "check_script", "find_library", "run_isolated", "screen_error"]
 
 #: Environment variable that overrides the library path.
 LIBRARY_ENV = "CFDEM_LIGGGHTS_LIB"
@@ -107,6 +120,12 @@ def screen_error(screen: Path) -> str | None:
         return None
     match = _ERROR_LINE.search(text)
     return match.group(0) if match else None
+
+
+def flush_c_stdio() -> None:
+    """``fflush(NULL)``: write out every C stdio buffer of this process (LIGGGHTS' screen and log files)."""
+    libc = ctypes.CDLL(None)
+    libc.fflush(None)
 
 
 _lib_cache: dict[str, ctypes.CDLL] = {}
@@ -191,13 +210,19 @@ class Liggghts:
 
     # ---------------------------------------------------------------- lifecycle
     def close(self) -> None:
-        """Destroy the instance (closes its screen/log files). MPI stays initialised for the process."""
+        """Destroy the instance and flush its output. MPI stays initialised for the process.
+
+        LIGGGHTS closes its ``-log`` file here but never closes the ``-screen`` file (serial
+        ``~LAMMPS`` skips it): that FILE* leaks (one per instance) and its buffer is only written by
+        `flush` (called here) or at process exit.
+        """
         if self._handle is not None:
             with self._in_cwd():
                 self._lib.lammps_close(self._handle)
             self._handle = None
+            flush_c_stdio()
 
-    def __enter__(self) -> Liggghts:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -220,6 +245,10 @@ class Liggghts:
         if self._handle is None:
             raise LiggghtsError("LIGGGHTS instance is closed")
         return self._handle
+
+    def flush(self) -> None:
+        """Write LIGGGHTS' buffered screen/log output to the files now (C ``fflush(NULL)``)."""
+        flush_c_stdio()
 
     # ---------------------------------------------------------------- input
     def file(self, path: Path | str) -> None:
@@ -360,6 +389,8 @@ class Liggghts:
         dragforce: ArrayLike,
         ksl: ArrayLike | None = None,
         uf: ArrayLike | None = None,
+        *,
+        update_force: bool = False,
     ) -> None:
         """Write the fluid's answer into the ``couple/cfd/force*`` per-atom arrays, local order.
 
@@ -367,6 +398,13 @@ class Liggghts:
         ``ksl`` (n,) kg/s and ``uf`` (n, 3) m/s: only with ``couple/cfd/force/implicit``, which adds
         Ksl (uf - v) with the *current* v at every DEM step (or Crank-Nicolson in end_of_step).
         The rows must be in the order of the arrays read since the last `run`.
+
+        Lag: a ``pre no`` run starts with the force of the previous run's last step, so its first
+        half-kick still uses the *old* dragforce (and Ksl, uf); a particle held by dragforce = +m g
+        written after a zero-drag step keeps v = -g dt/2. This is how CFDEMcoupling behaves (it issues
+        ``run N pre no``). ``update_force=True`` removes the lag of the explicit part by adding
+        (new - old) dragforce to LIGGGHTS' current ``f``; ``run(..., pre=True)`` removes all of it
+        (re-evaluating every force, at about twice the cost of a short run).
         """
         if not self._has_run:
             raise LiggghtsError(
@@ -375,19 +413,31 @@ class Liggghts:
             )
         n = self.n_local
         targets: list[tuple[NDArray[np.float64], ArrayLike, tuple[int, ...], str]] = [
-            (self._rows_view(self._fix_ptr("dragforce", True), "dragforce (fix couple/cfd/force*)"), dragforce, (n, 3), "dragforce")
+            (
+                self._rows_view(self._fix_ptr("dragforce", True), "dragforce (fix couple/cfd/force*)"),
+                dragforce,
+                (n, 3),
+                "dragforce",
+            )
         ]
         if (ksl is None) != (uf is None):
             raise ValueError("give both ksl and uf, or neither")
         if ksl is not None and uf is not None:
-            targets.append((self._vec_view(self._fix_ptr("Ksl", False), "Ksl (fix couple/cfd/force/implicit)"), ksl, (n,), "ksl"))
-            targets.append((self._rows_view(self._fix_ptr("uf", True), "uf (fix couple/cfd/force/implicit)"), uf, (n, 3), "uf"))
+            targets.append(
+                (self._vec_view(self._fix_ptr("Ksl", False), "Ksl (fix couple/cfd/force/implicit)"), ksl, (n,), "ksl")
+            )
+            targets.append(
+                (self._rows_view(self._fix_ptr("uf", True), "uf (fix couple/cfd/force/implicit)"), uf, (n, 3), "uf")
+            )
         values = []
         for _, value, shape, name in targets:
             arr = np.asarray(value, dtype=np.float64)
             if arr.shape != shape:
                 raise ValueError(f"{name}: shape {arr.shape}, expected {shape}")
             values.append(arr)
+        if update_force:
+            force = self._rows_view(self._atom_ptr("f"), "atom array 'f'")
+            force += values[0] - targets[0][0]
         for (view, _, _, _), arr in zip(targets, values):
             view[...] = arr
 
@@ -396,7 +446,7 @@ class Liggghts:
 def _child(func: Callable[..., T], args: tuple[Any, ...], conn: Any) -> None:
     try:
         result = func(*args)
-    except BaseException as exc:  # a Python error in the child: send it back
+    except Exception as exc:  # noqa: BLE001 - a Python error in the child: send it back
         conn.send((False, repr(exc)))
         raise SystemExit(2) from None
     conn.send((True, result))
@@ -440,4 +490,33 @@ def run_isolated(
     message = next((m for m in (screen_error(s) for s in screens) if m), None)
     if got is not None:
         raise LiggghtsError(f"hosted run raised {got[1]}")
-    raise LiggghtsError(f"hosted LIGGGHTS ended the process (exit status {proc.exitcode}): {message or 'no ERROR line'}")
+    raise LiggghtsError(
+        f"hosted LIGGGHTS ended the process (exit status {proc.exitcode}): {message or 'no ERROR line'}"
+    )
+
+
+def _execute_script(cwd: str, log: str, script: str, run0: bool) -> int:
+    with Liggghts(Path(cwd), Path(log)) as lmp:
+        lmp.file(script)
+        if run0:
+            lmp.run(0)
+        return lmp.n_atoms
+
+
+def check_script(script: Path | str, cwd: Path, log: Path, *, run0: bool = True, timeout: float | None = 300) -> int:
+    """Dry-run an input script in a child process (`run_isolated`); return its atom count.
+
+    ``run0`` adds a ``run 0`` (init + setup: catches errors that only show up there, e.g. a missing
+    ``atom_modify map`` for couple/cfd). Raises `LiggghtsError` with LIGGGHTS' ``ERROR:`` line if the
+    script would have terminated the host. Note that the script really executes (``shell``, ``write_*``
+    and ``log`` commands touch files relative to ``cwd``).
+    """
+    return run_isolated(
+        _execute_script,
+        str(Path(cwd).resolve()),
+        str(Path(log).resolve()),
+        str(script),
+        run0,
+        screens=[Path(log)],
+        timeout=timeout,
+    )
