@@ -48,7 +48,7 @@ RESUME_ENV = "CFDEM_COLLAPSE_RESUME"
 RUN_OUTPUTS = ("DEM/post/dumps", "DEM/post/restart", "logs", "post", "figures", MANIFEST)
 
 _THERMO_ROW = re.compile(r"^\s*(\d+)(\s+[-+0-9.eE]+)+\s*$")
-_FOAM_TIME = re.compile(r"^Time = ([-+0-9.eE]+)\s*$")
+_FOAM_TIME = re.compile(r"^Time = ([-+0-9.eE]+)(\s|$)")
 _VERSION = re.compile(r"LIGGGHTS \(Version ([^)]*)\)")
 
 
@@ -165,6 +165,14 @@ def _packing(case: Path, scene: Scene, n_procs: int) -> list[Command]:
     return [Command("packing", argv, case / "DEM", end, liggghts_progress(scene.dt))]
 
 
+def _mesh(case: Path) -> list[Command]:
+    """blockMesh and checkMesh of the CFD box, unless the mesh exists."""
+    cfd = case / "CFD"
+    if (cfd / "constant/polyMesh/points").exists():
+        return []
+    return [Command("blockMesh", ["blockMesh"], cfd), Command("checkMesh", ["checkMesh"], cfd)]
+
+
 def liggghts_commands(case: Path, scene: Scene, n_procs: int, resume: bool) -> list[Command]:
     """DEM-only sequence: packing (unless done), then the release run."""
     commands = _packing(case, scene, n_procs)
@@ -197,10 +205,7 @@ def cfdem_commands(case: Path, scene: Scene, resume: bool, require_solver: bool 
     ctx = cfd_context(scene)
     n = ctx["n_procs"]
     cfd = case / "CFD"
-    commands = []
-    if not (cfd / "constant/polyMesh/points").exists():
-        commands += [Command("blockMesh", ["blockMesh"], cfd), Command("checkMesh", ["checkMesh"], cfd)]
-    commands += _packing(case, scene, n)
+    commands = [*_mesh(case), *_packing(case, scene, n)]
     if n > 1 and not (cfd / "processor0").exists():
         commands.append(Command("decomposePar", ["decomposePar"], cfd))
     env = {}
@@ -228,10 +233,24 @@ def engine_commands(
         )
     if engine == "cfdem":
         return cfdem_commands(case, scene, resume, require_solver=not dry_run)
-    raise RunError(
-        f"scene {scene.name} needs CFD-DEM ({select_physics(scene).reason}), but cfdemSolverPiso is not on PATH "
-        "and this version has no built-in coupler yet: install CFDEMcoupling (--engine cfdem) or run a dry scene"
-    )
+    return builtin_commands(case, scene, resume)
+
+
+def builtin_commands(case: Path, scene: Scene, resume: bool) -> list[Command]:
+    """Packing, then the built-in coupler in a child process (a LIGGGHTS error ends that process only)."""
+    if scene.numerics.n_procs != 1:
+        raise RunError(
+            f"numerics.n_procs = {scene.numerics.n_procs}: the built-in coupler hosts one serial LIGGGHTS; "
+            "render the scene with n_procs = 1 (or run it with --engine cfdem)"
+        )
+    env = {}
+    if resume:
+        if not (case / CFDEM_RESTART).exists():
+            raise RunError(f"{case}: nothing to resume ({CFDEM_RESTART} missing); run without --resume")
+        env[RESUME_ENV] = "1"
+    coupled = Command("coupler", [sys.executable, "-m", "cfdem_collapse.coupler", str(case.resolve())], case,
+                      cfd_context(scene)["end_time"], foam_progress, env)  # fmt: skip
+    return [*_mesh(case), *_packing(case, scene, 1), coupled]
 
 
 def _cfd_time_dirs(case: Path) -> list[Path]:
