@@ -28,6 +28,8 @@ POUR_EXCESS = 1.12
 #: Settling stage length in free-fall times of the pour height: 4 leaves a
 #: kinetic energy of ~1e-13 J at h_i = 10 d_p (measured with LIGGGHTS 3.8).
 SETTLE_FALL_TIMES = 4.0
+#: Rest after trimming, as a fraction of the settling stage.
+RELAX_FRACTION = 0.25
 #: Thermo lines (progress) per run and restart files per run.
 THERMO_LINES = 200
 RESTARTS = 10
@@ -77,6 +79,7 @@ def dem_context(scene: Scene) -> dict[str, Any]:
         "fill_height": fill_height,
         "dt": scene.dt,
         "n_settle_steps": math.ceil(settle_time / scene.dt),
+        "n_relax_steps": math.ceil(RELAX_FRACTION * settle_time / scene.dt),
         "n_steps": n_steps,
         "output_interval": scene.output_every,
         "thermo_interval": max(1, n_steps // THERMO_LINES),

@@ -161,7 +161,8 @@ def _packing(case: Path, scene: Scene, n_procs: int) -> list[Command]:
         return []
     # Line-buffered, so progress streams and a fatal LIGGGHTS error reaches the log.
     argv = [*_mpi_launcher(n_procs), "stdbuf", "-oL", _which("liggghts", _LIGGGHTS_HINT), "-in", "in.liggghts_init"]
-    end = dem_context(scene)["n_settle_steps"] * scene.dt
+    context = dem_context(scene)
+    end = (context["n_settle_steps"] + context["n_relax_steps"]) * scene.dt
     return [Command("packing", argv, case / "DEM", end, liggghts_progress(scene.dt))]
 
 

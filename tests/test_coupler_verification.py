@@ -8,6 +8,7 @@ runs use. References are integrated or computed here.
 from __future__ import annotations
 
 import math
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -109,3 +110,63 @@ def test_creeping_sphere_reaches_stokes_velocity(tmp_path: Path) -> None:
     t, vy = settle(tmp_path, d, rho_p, rho_f, nu, t_end=0.002, dt_dem=1e-6, interval=10)
     assert stokes * d / nu < 1e-3
     assert -vy[-1] == pytest.approx(stokes / 0.96, rel=0.02)
+
+
+@pytest.fixture(scope="module")
+def settled_bed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:
+    """The packing of a soft inertial column (IM at h_i = 6 d_p, E / 100), built by the real LIGGGHTS."""
+    from cfdem_collapse import presets
+    from cfdem_collapse.render import render_case
+
+    scene = presets.preset("inertial", "M", 6).replace(particles={"youngs_modulus": 2.5e6})
+    case = tmp_path_factory.mktemp("bed") / "IM"
+    render_case(scene, case)
+    result = subprocess.run(["liggghts", "-in", "in.liggghts_init"], cwd=case / "DEM", capture_output=True,
+                            text=True, timeout=300)  # fmt: skip
+    assert result.returncode == 0, result.stdout[-2000:]
+    return case, scene
+
+
+def test_settled_bed_stays_at_rest(settled_bed: tuple[Path, object]) -> None:
+    """A packed column held by its gate in quiescent water: no spurious currents, buoyant weight on the supports.
+
+    The grains are held where the dry packing left them (integration off), so
+    any fluid motion is numerical. (Free grains do move a little: switching on
+    buoyancy unloads the contacts; that elastic transient, ~1e-3 m/s, decays
+    over ~0.1 s and is physics, not a spurious current.)
+    """
+    from cfdem_collapse.cfd_case import cfd_context
+
+    case, scene = settled_bed
+    ctx = cfd_context(scene)
+    mesh = BoxMesh(ctx["nx"], ctx["ny"], ctx["nz"], ctx["cell_size"])
+    driver = case / "CFD" / "in.gated"
+    driver.write_text("include ../DEM/in.liggghts_run\n"
+                      f"fix gate flowing wall/gran model hertz tangential history primitive type 1 xplane {scene.l_i}\n"
+                      "unfix integr\n")  # fmt: skip
+    fluid = FluidSolver((mesh.nx, mesh.ny, mesh.nz), mesh.h, ctx["nu"], ctx["rho_f"], ctx["dt"],
+                        Boundaries.scene_box(), ddt_alpha=False)  # fmt: skip
+    coupler = Coupler(fluid, mesh, ctx["rho_f"], ctx["nu"], ctx["alpha_min"])
+    with Liggghts(cwd=case / "CFD", log=case / "screen.log") as dem:
+        dem.file(driver)
+        dem.run(0)
+        for _ in range(100):
+            x, v, r = dem.positions(), dem.velocities(), dem.radii()
+            state = coupler.exchange(x, v, r)
+            dem.set_coupling(state.force, state.k, state.uf)
+            coupler.fluid_step(state)
+            dem.run(ctx["coupling_interval"])
+        grains = dem.types() == 1
+        v = dem.velocities()[grains]
+        r = dem.radii()[grains]
+    volume = 4 / 3 * np.pi * r**3
+    buoyant_weight = np.sum((scene.particles.rho_p - ctx["rho_f"]) * volume * G)
+    fluid_force_y = np.sum(state.force[grains, 1] + state.k[grains] * (state.uf[grains, 1] - v[:, 1]))
+    archimedes = np.sum(ctx["rho_f"] * volume * G)
+    assert np.abs(fluid.u).max() < 1e-9  # m/s; the grains' settling velocity is ~0.1 m/s
+    assert np.abs(v).max() == 0.0
+    assert coupler.last_report.continuity_error < 1e-12
+    # The fluid carries exactly the grains' buoyancy, so the supports carry their buoyant weight.
+    assert abs(fluid_force_y - archimedes) < 1e-3 * buoyant_weight
+    eps = state.eps
+    assert eps.min() >= ctx["alpha_min"] and eps.max() <= 1.0
