@@ -47,11 +47,17 @@ FORCE_INTERPOLATION = True
 #: Drag handed to LIGGGHTS as K (uf - v), re-evaluated with the current v at
 #: every DEM step (implForceDEM true + couple/cfd/force/implicit), instead of a
 #: force frozen for the N DEM steps of a coupling interval. It is the 3.8.1
-#: default (facts section 2.2) and it is stable whatever T_c / tau_p is (facts
-#: section 8.12), so it is used for every scene; cfd_context reports T_c / tau_p.
+#: default (facts section 2.2), so it is used for every scene; cfd_context
+#: reports T_c / tau_p.
 IMPLICIT_DRAG = True
 #: The LIGGGHTS force fix the DEM script must use with each choice (facts 5.1, 8.5).
-DEM_FORCE_FIX = {True: "couple/cfd/force/implicit", False: "couple/cfd/force"}
+#: `CrankNicolson a` integrates the Ksl part as v' = (v + k (uf - (1 - a) v)) / (1 + k a),
+#: k = Ksl dt / (2 m) (facts 5.1). a = 1 (backward Euler) damps any k: v' -> uf as
+#: k -> inf. a = 0.5 is A- but not L-stable (v' -> 2 uf - v: a stiff grain rings),
+#: and the default explicit form blows up for K dt / m > 2. Grains with
+#: tau_p = T_c/10 in a packed column (Di Felice's eps^(1 - chi) makes K ~10 x
+#: Stokes there) need it: both weaker forms lose them (tests/test_hard_cases.py).
+DEM_FORCE_FIX = {True: "couple/cfd/force/implicit CrankNicolson 1.0", False: "couple/cfd/force"}
 #: checkCouplingInterval's limit on T_c / tau_p (facts section 5.3).
 MAX_COUPLING_TO_RESPONSE_TIME = 0.1
 #: checkCouplingInterval's lower limit on V_cell / V_p (facts sections 5.3, 8.2).

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
 
 from cfdem_collapse.coupler import models
 from cfdem_collapse.coupler.dem_library import Liggghts
@@ -170,3 +171,151 @@ def test_settled_bed_stays_at_rest(settled_bed: tuple[Path, object]) -> None:
     assert abs(fluid_force_y - archimedes) < 1e-3 * buoyant_weight
     eps = state.eps
     assert eps.min() >= ctx["alpha_min"] and eps.max() <= 1.0
+
+
+# --- packed and fluidised beds (after CFDEM's ErgunTestMPI, facts 7.2) -----------------------------------
+BED_D, BED_RHO_P, BED_RHO_F, BED_NU = 1e-3, 2000.0, 10.0, 1.5e-4  # ErgunTestMPI's grains and fluid
+BED_MESH = BoxMesh(4, 16, 4, 2.5e-3)  # 10 x 40 x 10 mm, periodic in x and z
+BED_DT, BED_INTERVAL = 1e-5, 50
+
+
+def bed_script(n_grains: int, seed: int = 15485863) -> str:
+    """Pour n monodisperse grains into the periodic box and let them settle on the floor y = 0."""
+    L, H, W = (n * BED_MESH.h for n in (BED_MESH.nx, BED_MESH.ny, BED_MESH.nz))
+    return f"""
+units si
+atom_style granular
+atom_modify map array
+boundary p f p
+newton off
+communicate single vel yes
+region box block 0 {L} 0 {H} 0 {W} units box
+create_box 1 box
+neighbor {0.3 * BED_D} bin
+fix m1 all property/global youngsModulus peratomtype 5e6
+fix m2 all property/global poissonsRatio peratomtype 0.45
+fix m3 all property/global coefficientRestitution peratomtypepair 1 0.3
+fix m4 all property/global coefficientFriction peratomtypepair 1 0.5
+pair_style gran model hertz tangential history
+pair_coeff * *
+timestep {BED_DT}
+fix floor all wall/gran model hertz tangential history primitive type 1 yplane 0.0
+fix roof all wall/gran model hertz tangential history primitive type 1 yplane {H}
+fix pts all particletemplate/sphere 15485867 atom_type 1 density constant {BED_RHO_P} radius constant {BED_D / 2}
+fix pdd all particledistribution/discrete 32452843 1 pts 1.0
+region pour block 0 {L} {BED_D} {0.9 * H} 0 {W} units box
+fix ins all insert/pack seed {seed} distributiontemplate pdd insert_every once overlapcheck yes all_in yes vel constant 0 -0.1 0 particles_in_region {n_grains} region pour
+fix grav all gravity {G} vector 0 -1 0
+fix integr all nve/sphere
+run 40000
+unfix ins
+velocity all set 0 0 0
+write_restart bed.restart
+"""
+
+
+@pytest.fixture(scope="module")
+def bed(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("ergun")
+    (folder / "in.bed").write_text(bed_script(1600))
+    result = subprocess.run(["liggghts", "-in", "in.bed"], cwd=folder, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout[-2000:]
+    return folder
+
+
+def coupled_bed(folder: Path, u_of_t, t_end: float, frozen: bool):
+    """Run the bed under the inflow u_of_t(t); yields (t, u, bed pressure drop in Pa, grain positions)."""
+    script = folder / ("in.frozen" if frozen else "in.free")
+    script.write_text(f"""
+atom_modify map array
+read_restart bed.restart
+newton off
+neighbor {0.3 * BED_D} bin
+communicate single vel yes
+fix m1 all property/global youngsModulus peratomtype 5e6
+fix m2 all property/global poissonsRatio peratomtype 0.45
+fix m3 all property/global coefficientRestitution peratomtypepair 1 0.3
+fix m4 all property/global coefficientFriction peratomtypepair 1 0.5
+pair_style gran model hertz tangential history
+pair_coeff * *
+timestep {BED_DT}
+fix floor all wall/gran model hertz tangential history primitive type 1 yplane 0.0
+fix roof all wall/gran model hertz tangential history primitive type 1 yplane {BED_MESH.ny * BED_MESH.h}
+fix grav all gravity {G} vector 0 -1 0
+{"" if frozen else "fix integr all nve/sphere"}
+fix cfd all couple/cfd couple_every {BED_INTERVAL} mpi
+fix cfd2 all couple/cfd/force/implicit{"" if frozen else " CrankNicolson 1.0"}
+""")  # (Crank-Nicolson updates v itself, which would set held grains moving with the fluid)
+    mesh = BED_MESH
+    fluid = FluidSolver((mesh.nx, mesh.ny, mesh.nz), mesh.h, BED_NU, BED_RHO_F, BED_DT * BED_INTERVAL,
+                        Boundaries.bed_inflow(u_of_t(0.0), periodic_x=True), ddt_alpha=False)  # fmt: skip
+    coupler = Coupler(fluid, mesh, BED_RHO_F, BED_NU, alpha_min=0.1)
+    with Liggghts(cwd=folder, log=folder / f"screen_{script.name}.log") as dem:
+        dem.file(script)
+        dem.run(0)
+        for k in range(round(t_end / (BED_DT * BED_INTERVAL))):
+            t = k * BED_DT * BED_INTERVAL
+            fluid.set_boundaries(Boundaries.bed_inflow(u_of_t(t), periodic_x=True))
+            x = dem.positions()
+            state = coupler.exchange(x, dem.velocities(), dem.radii())
+            dem.set_coupling(state.force, state.k, state.uf)
+            coupler.fluid_step(state)
+            dem.run(BED_INTERVAL)
+            p_rows = fluid.p.mean(axis=(0, 2)) * BED_RHO_F  # Pa, per cell row
+            p_inlet = 1.5 * p_rows[0] - 0.5 * p_rows[1]  # extrapolated to the inlet face y = 0
+            yield t, u_of_t(t), p_inlet - p_rows[-1], x
+
+
+def bed_voidage(x: np.ndarray) -> tuple[float, float]:
+    """Bed height (top grain edge, 99th percentile) and mean voidage of the bed."""
+    height = np.percentile(x[:, 1], 99) + BED_D / 2
+    area = BED_MESH.nx * BED_MESH.nz * BED_MESH.h**2
+    return height, 1 - len(x) * math.pi / 6 * BED_D**3 / (area * height)
+
+
+def ergun(u: float, eps: float, height: float) -> float:
+    """Ergun pressure drop (Pa) across a bed of height L: L [150 (1-e)^2/e^3 mu U/d^2 + 1.75 (1-e)/e^3 rho U^2/d]."""
+    mu = BED_NU * BED_RHO_F
+    return height * (150 * (1 - eps) ** 2 / eps**3 * mu * u / BED_D**2
+                     + 1.75 * (1 - eps) / eps**3 * BED_RHO_F * u**2 / BED_D)  # fmt: skip
+
+
+def test_packed_bed_pressure_drop_is_ergun(bed: Path) -> None:
+    u = 0.005  # m/s superficial: Re_p = rho U d / mu = 0.03
+    assert BED_RHO_F * u * BED_D / (BED_NU * BED_RHO_F) < 1
+    history = list(coupled_bed(bed, lambda t: u, t_end=0.05, frozen=True))
+    _, _, dp, x = history[-1]
+    height, eps = bed_voidage(x)
+    assert 0.38 < eps < 0.5
+    assert dp == pytest.approx(ergun(u, eps, height), rel=0.15)
+
+
+def test_free_bed_fluidises_near_minimum_fluidisation(bed: Path) -> None:
+    mu = BED_NU * BED_RHO_F
+    history = list(coupled_bed(bed, lambda t: 0.002 + 0.1 * t, t_end=0.3, frozen=False))  # up to 0.032 m/s
+    x0 = history[0][3]
+    height, eps = bed_voidage(x0)
+    area = BED_MESH.nx * BED_MESH.nz * BED_MESH.h**2
+    weight = len(x0) * math.pi / 6 * BED_D**3 * (BED_RHO_P - BED_RHO_F) * G / area  # buoyant weight per area
+    u_mf = BED_D**2 * (BED_RHO_P - BED_RHO_F) * G / (150 * mu) * eps**3 / (1 - eps)  # Ergun, viscous limit
+    u = np.array([h[1] for h in history])
+    dp = np.array([h[2] for h in history])
+    # Below U_mf the bed is a packed bed (Delta p rising with U), above it the drop levels at the bed weight.
+    packed = (u > 0.4 * u_mf) & (u < 0.7 * u_mf)
+    fluidised = u > 1.5 * u_mf
+    assert np.all(dp[packed] < 0.85 * weight)
+    assert np.median(dp[fluidised]) == pytest.approx(weight, rel=0.1)
+    # The onset: Delta p first reaches 95% of the weight near the U_mf predicted with the model's own
+    # drag law (Di Felice: bed drop n K(U/eps) U/eps^2 L = weight); Di Felice drags less than Ergun at
+    # packed voidage (the packed-bed test: ~0.8 x Ergun), so its U_mf lies above Ergun's.
+    n = len(x0) / (area * height)
+
+    def difelice_drop(u_s: float) -> float:
+        k = models.difelice_coefficient(np.array([BED_D]), np.array([eps]), np.array([[0, u_s / eps, 0]]),
+                                        BED_RHO_F, BED_NU)[0]  # fmt: skip
+        return n * k * u_s / eps**2 * height - weight
+
+    u_mf_difelice = brentq(difelice_drop, 1e-5, 1.0)
+    onset = u[np.argmax(dp > 0.95 * weight)]
+    assert u_mf < u_mf_difelice < 1.5 * u_mf
+    assert onset == pytest.approx(u_mf_difelice, rel=0.1)

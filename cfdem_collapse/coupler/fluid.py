@@ -45,11 +45,18 @@ One time step (PISO, facts 1.3), for each component c on its own face grid:
    ``div(eps_f^2 rA_f grad p) = div(eps_f HbyA) + d(eps)/dt`` (D = rA eps^2 for model A, facts 1.3
    step 3-4); ``U = HbyA - rA eps_f grad p`` (facts 1.3 step 6). The face flux eps_f U_f then
    satisfies (C) to the pressure-solver tolerance; `StepReport.continuity_error` reports
-   ``sum |d(eps)/dt + div(eps U)| V_c / V_total`` [1/s].
+   ``sum |d(eps)/dt + div(eps U)| V_c / V_total`` [1/s] of the equation as solved, and
+   ``continuity_error_full`` the same with the true (alpha - alpha_old)/dt even when
+   ``ddt_alpha=False`` leaves it out of the pressure equation.
 
 Pressure: SPD 7-point matrix solved by CG preconditioned with a pyamg smoothed-aggregation
 hierarchy; the hierarchy is rebuilt only when CG needs more than ``amg_rebuild_iterations``
-iterations (alpha/Ksl change every coupled step but slowly). Momentum: BiCGStab with Jacobi.
+iterations (alpha/Ksl change every coupled step but slowly). Without any Outlet (closed or
+periodic box) the pressure is fixed by doubling the diagonal of cell 0 (OpenFOAM's setReference),
+and the mean of the right-hand side (a net d(eps)/dt no velocity field can satisfy) is removed
+and reported as `StepReport.incompatibility`. Momentum: BiCGStab with Jacobi; its matrices are
+filled into a fixed sparsity pattern (`_MomentumPattern`). BLAS is held to one thread during a
+step (threadpoolctl, if installed).
 
 Boundary conditions (`Boundaries`, one entry per box face; patch names of the project's blockMesh
 dict: left/right = x 0/L, bottom/top = y 0/H, front/back = z 0/W):
@@ -193,8 +200,12 @@ class Boundaries:
 class StepReport:
     """Diagnostics of one `FluidSolver.step`."""
 
-    continuity_error: float  #: sum |d eps/dt + div(eps U)| V_c / V_total [1/s]
-    continuity_net: float  #: sum (d eps/dt + div(eps U)) V_c / V_total [1/s] (signed)
+    #: sum |d eps/dt + div(eps U)| V_c / V_total [1/s] of the continuity equation as solved (with
+    #: ``ddt_alpha=False`` the d eps/dt term is 0, as cfdemSolverPiso's default; facts 1.3 step 4)
+    continuity_error: float
+    continuity_net: float  #: the same, signed: sum (...) V_c / V_total [1/s]
+    #: sum |(alpha - alpha_old)/dt + div(eps U)| V_c / V_total [1/s] whatever ``ddt_alpha`` is
+    continuity_error_full: float = 0.0
     pressure_iterations: list[int] = field(default_factory=list)  #: CG iterations per corrector
     momentum_iterations: list[int] = field(default_factory=list)  #: BiCGStab iterations per component
     max_cfl: float = 0.0  #: max |U_face| dt / h
@@ -707,6 +718,7 @@ class FluidSolver:
         cont = ddt_eps + sum(_dcell(q[c], c, per[c]) for c in range(3)) / h
         report.continuity_error = float(np.abs(cont).mean())
         report.continuity_net = float(cont.mean())
+        report.continuity_error_full = float(np.abs(cont - ddt_eps + (alpha - alpha_old) / dt).mean())
         report.max_cfl = float(max(np.abs(x).max() for x in self.uf) * dt / h)
         report.wall_time = time.perf_counter() - t0
         self.last_report = report
