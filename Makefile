@@ -3,10 +3,9 @@ SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
 APT_PACKAGES := liggghts libliggghts3 openfoam openmpi-bin
-DEMO_CASE ?= runs/demo-FM-r10
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: setup demo test bench clean-venv
+.PHONY: setup demo test bench
 
 # Debian solvers: installed only if one of them is missing.
 .stamp-apt:
@@ -22,11 +21,17 @@ $(VENV)/.installed: pyproject.toml
 
 setup: .stamp-apt $(VENV)/.installed
 
-# The main job on the embedded default: a dry collapse (FM preset, h_i = 10 d_p) with its figures.
+# The main job on the embedded default: a dry collapse (FM) on LIGGGHTS and an inertial one (IM) on the
+# built-in CFD-DEM coupler, both at h_i = 10 d_p, with their figures. A finished case is not run again;
+# an interrupted one is resumed.
+DEMO_RUNS := runs/demo-FM-r10:free-fall runs/demo-IM-r10:inertial
+
 demo: setup
-	@if grep -qs '"status": "finished"' $(DEMO_CASE)/manifest.json; then echo "$(DEMO_CASE) already ran"; \
-	else $(VENV)/bin/collapse run --regime free-fall --size M --resolution 10 --out $(DEMO_CASE) $(if $(wildcard $(DEMO_CASE)/manifest.json),--resume); fi
-	$(VENV)/bin/collapse analyze $(DEMO_CASE)
+	@set -e; for spec in $(DEMO_RUNS); do case=$${spec%%:*}; regime=$${spec##*:}; \
+		if grep -qs '"status": "finished"' $$case/manifest.json; then echo "$$case already ran"; \
+		else $(VENV)/bin/collapse run --regime $$regime --size M --resolution 10 --out $$case \
+			$$( [ -f $$case/manifest.json ] && echo --resume ); fi; \
+		$(VENV)/bin/collapse analyze $$case; done
 
 test: setup
 	$(VENV)/bin/python -m pytest -q
@@ -34,3 +39,4 @@ test: setup
 bench: setup
 	$(VENV)/bin/python benchmarks/bench_dump_reader.py
 	$(VENV)/bin/python benchmarks/bench_orchestration.py
+	OPENBLAS_NUM_THREADS=1 $(VENV)/bin/python benchmarks/bench_coupler.py

@@ -21,6 +21,7 @@ from cfdem_collapse.coupler.dem_library import Liggghts
 from cfdem_collapse.coupler.engine import Coupler
 from cfdem_collapse.coupler.fluid import Boundaries, FluidSolver
 from cfdem_collapse.coupler.models import BoxMesh
+from tests.liggghts_snippets import granular_box, hertz
 
 G = 9.81
 
@@ -28,26 +29,7 @@ G = 9.81
 def sphere_script(box: tuple[float, float, float], position: tuple[float, float, float], d: float, rho_p: float,
                   dt: float, interval: int) -> str:  # fmt: skip
     """One free sphere with the coupling fixes, as a coupled in.liggghts_run would define them."""
-    L, H, W = box
-    return f"""
-units si
-atom_style granular
-atom_modify map array
-boundary f f p
-newton off
-communicate single vel yes
-region box block 0 {L} 0 {H} 0 {W} units box
-create_box 1 box
-neighbor {d} bin
-soft_particles yes
-fix m1 all property/global youngsModulus peratomtype 5e6
-fix m2 all property/global poissonsRatio peratomtype 0.45
-fix m3 all property/global coefficientRestitution peratomtypepair 1 0.3
-fix m4 all property/global coefficientFriction peratomtypepair 1 0.5
-pair_style gran model hertz tangential history
-pair_coeff * *
-timestep {dt}
-create_atoms 1 single {position[0]} {position[1]} {position[2]} units box
+    return granular_box(box, neighbor=d) + "soft_particles yes\n" + hertz(dt, 5e6, 0.45, 0.3) + f"""create_atoms 1 single {position[0]} {position[1]} {position[2]} units box
 set atom 1 diameter {d} density {rho_p}
 fix grav all gravity {G} vector 0 -1 0
 fix integr all nve/sphere
@@ -71,10 +53,7 @@ def settle(tmp_path: Path, d: float, rho_p: float, rho_f: float, nu: float, t_en
         dem.file(script)
         dem.run(0)
         for k in range(round(t_end / (dt_dem * interval))):
-            state = coupler.exchange(dem.positions(), dem.velocities(), dem.radii())
-            dem.set_coupling(state.force, state.k, state.uf)
-            coupler.fluid_step(state)
-            dem.run(interval)
+            coupler.advance(dem, interval)
             times.append((k + 1) * dt_dem * interval)
             vy.append(dem.velocities()[0, 1])
     return np.array(times), np.array(vy)
@@ -152,11 +131,7 @@ def test_settled_bed_stays_at_rest(settled_bed: tuple[Path, object]) -> None:
         dem.file(driver)
         dem.run(0)
         for _ in range(100):
-            x, v, r = dem.positions(), dem.velocities(), dem.radii()
-            state = coupler.exchange(x, v, r)
-            dem.set_coupling(state.force, state.k, state.uf)
-            coupler.fluid_step(state)
-            dem.run(ctx["coupling_interval"])
+            state = coupler.advance(dem, ctx["coupling_interval"])
         grains = dem.types() == 1
         v = dem.velocities()[grains]
         r = dem.radii()[grains]
@@ -177,28 +152,13 @@ def test_settled_bed_stays_at_rest(settled_bed: tuple[Path, object]) -> None:
 BED_D, BED_RHO_P, BED_RHO_F, BED_NU = 1e-3, 2000.0, 10.0, 1.5e-4  # ErgunTestMPI's grains and fluid
 BED_MESH = BoxMesh(4, 16, 4, 2.5e-3)  # 10 x 40 x 10 mm, periodic in x and z
 BED_DT, BED_INTERVAL = 1e-5, 50
+BED_CONTACTS = hertz(BED_DT, 5e6, 0.45, 0.3)
 
 
 def bed_script(n_grains: int, seed: int = 15485863) -> str:
     """Pour n monodisperse grains into the periodic box and let them settle on the floor y = 0."""
     L, H, W = (n * BED_MESH.h for n in (BED_MESH.nx, BED_MESH.ny, BED_MESH.nz))
-    return f"""
-units si
-atom_style granular
-atom_modify map array
-boundary p f p
-newton off
-communicate single vel yes
-region box block 0 {L} 0 {H} 0 {W} units box
-create_box 1 box
-neighbor {0.3 * BED_D} bin
-fix m1 all property/global youngsModulus peratomtype 5e6
-fix m2 all property/global poissonsRatio peratomtype 0.45
-fix m3 all property/global coefficientRestitution peratomtypepair 1 0.3
-fix m4 all property/global coefficientFriction peratomtypepair 1 0.5
-pair_style gran model hertz tangential history
-pair_coeff * *
-timestep {BED_DT}
+    return granular_box((L, H, W), "p f p", 0.3 * BED_D) + BED_CONTACTS + f"""
 fix floor all wall/gran model hertz tangential history primitive type 1 yplane 0.0
 fix roof all wall/gran model hertz tangential history primitive type 1 yplane {H}
 fix pts all particletemplate/sphere 15485867 atom_type 1 density constant {BED_RHO_P} radius constant {BED_D / 2}
@@ -232,14 +192,7 @@ read_restart bed.restart
 newton off
 neighbor {0.3 * BED_D} bin
 communicate single vel yes
-fix m1 all property/global youngsModulus peratomtype 5e6
-fix m2 all property/global poissonsRatio peratomtype 0.45
-fix m3 all property/global coefficientRestitution peratomtypepair 1 0.3
-fix m4 all property/global coefficientFriction peratomtypepair 1 0.5
-pair_style gran model hertz tangential history
-pair_coeff * *
-timestep {BED_DT}
-fix floor all wall/gran model hertz tangential history primitive type 1 yplane 0.0
+{BED_CONTACTS}fix floor all wall/gran model hertz tangential history primitive type 1 yplane 0.0
 fix roof all wall/gran model hertz tangential history primitive type 1 yplane {BED_MESH.ny * BED_MESH.h}
 fix grav all gravity {G} vector 0 -1 0
 {"" if frozen else "fix integr all nve/sphere"}
@@ -257,10 +210,7 @@ fix cfd2 all couple/cfd/force/implicit{"" if frozen else " CrankNicolson 1.0"}
             t = k * BED_DT * BED_INTERVAL
             fluid.set_boundaries(Boundaries.bed_inflow(u_of_t(t), periodic_x=True))
             x = dem.positions()
-            state = coupler.exchange(x, dem.velocities(), dem.radii())
-            dem.set_coupling(state.force, state.k, state.uf)
-            coupler.fluid_step(state)
-            dem.run(BED_INTERVAL)
+            coupler.advance(dem, BED_INTERVAL)
             p_rows = fluid.p.mean(axis=(0, 2)) * BED_RHO_F  # Pa, per cell row
             p_inlet = 1.5 * p_rows[0] - 0.5 * p_rows[1]  # extrapolated to the inlet face y = 0
             yield t, u_of_t(t), p_inlet - p_rows[-1], x

@@ -9,30 +9,10 @@ import numpy as np
 import pytest
 
 from cfdem_collapse.dumps import DumpFormatError, read_frames
+from tests.liggghts_snippets import free_grains
 
 # Eight grains falling freely from rest for 400 steps, dumped three ways.
-SCRIPT = """
-units si
-atom_style granular
-atom_modify map array
-boundary f f p
-newton off
-communicate single vel yes
-region box block 0 0.02 0 0.02 0 0.004 units box
-create_box 1 box
-neighbor 0.0005 bin
-fix m1 all property/global youngsModulus peratomtype 5e6
-fix m2 all property/global poissonsRatio peratomtype 0.24
-fix m3 all property/global coefficientRestitution peratomtypepair 1 0.5
-fix m4 all property/global coefficientFriction peratomtypepair 1 0.5
-pair_style gran model hertz tangential history
-pair_coeff * *
-timestep 1e-5
-lattice sc 0.004
-region seed block 0.002 0.018 0.008 0.012 0 0.004 units box
-create_atoms 1 region seed
-set group all diameter 0.002 density 2650
-fix grav all gravity 9.81 vector 0 -1 0
+SCRIPT = free_grains() + """fix grav all gravity 9.81 vector 0 -1 0
 fix integr all nve/sphere
 dump a all custom 100 one_file.dump id type x y z vx vy vz radius
 dump b all custom 100 per_frame.*.dump vy radius id x type z y vx vz

@@ -30,6 +30,7 @@ from cfdem_collapse.presets import preset
 from cfdem_collapse.render import DUMP_DIR, render_case
 from cfdem_collapse.scene import Scene
 from cfdem_collapse.solvers import run_foam
+from tests.liggghts_snippets import free_grains
 
 RESOLUTION = 6  # 15 x 8 x 5 = 600 cells of 2 mm
 LID = 0.05  # m/s, lid (top wall) speed of the cavity runs
@@ -341,27 +342,7 @@ def test_couette_energy_is_analytic(rendered: Path, scene: Scene, tmp_path: Path
 
 # --- LIGGGHTS VTK and the series ----------------------------------------------
 
-GRAINS = """
-units si
-atom_style granular
-atom_modify map array
-boundary f f p
-newton off
-communicate single vel yes
-region box block 0 0.02 0 0.02 0 0.004 units box
-create_box 1 box
-neighbor 0.0005 bin
-fix m1 all property/global youngsModulus peratomtype 5e6
-fix m2 all property/global poissonsRatio peratomtype 0.24
-fix m3 all property/global coefficientRestitution peratomtypepair 1 0.5
-fix m4 all property/global coefficientFriction peratomtypepair 1 0.5
-pair_style gran model hertz tangential history
-pair_coeff * *
-timestep {dt!r}
-lattice sc 0.004
-region seed block 0.002 0.018 0.008 0.012 0 0.004 units box
-create_atoms 1 region seed
-set group all diameter 0.002 density 2650
+GRAINS = """{lattice}
 {gravity}
 fix integr all nve/sphere
 dump text all custom {every} {text} id type x y z vx vy vz radius
@@ -373,7 +354,8 @@ run {steps}
 
 def liggghts(folder: Path, **values: object) -> None:
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "in.test").write_text(GRAINS.format(**values))
+    dt = values.pop("dt")
+    (folder / "in.test").write_text(GRAINS.format(lattice=free_grains(dt), **values))  # type: ignore[arg-type]
     result = subprocess.run(
         ["liggghts", "-in", "in.test"], cwd=folder, capture_output=True, text=True, timeout=120, check=False
     )

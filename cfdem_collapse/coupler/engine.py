@@ -99,6 +99,14 @@ class Coupler:
         us_k = models.cell_average(cells, v, k, mesh)
         return CouplingState(eps, ksl, us_k, k, uf, force)
 
+    def advance(self, dem: Liggghts, n_dem_steps: int) -> CouplingState:
+        """One coupling step: exchange at t_k, fluid t_k -> t_k+1, then n_dem_steps of DEM with the forces."""
+        state = self.exchange(dem.positions(), dem.velocities(), dem.radii())
+        dem.set_coupling(state.force, state.k, state.uf)
+        self.fluid_step(state)
+        dem.run(n_dem_steps)
+        return state
+
     def fluid_step(self, state: CouplingState) -> None:
         """Step 4: advance the fluid with the implicit momentum exchange."""
         eps = grid(state.eps, self.mesh)
@@ -145,10 +153,7 @@ def run(case: Path) -> None:
         dem.file("../DEM/in.liggghts_run")
         dem.run(0)
         for k in range(start, n_steps):
-            state = coupler.exchange(dem.positions(), dem.velocities(), dem.radii())
-            dem.set_coupling(state.force, state.k, state.uf)
-            coupler.fluid_step(state)
-            dem.run(interval)
+            coupler.advance(dem, interval)
             t = (k + 1) * ctx["dt"]
             report = coupler.last_report
             print(f"Time = {t:.10g}  continuity {report.continuity_error:.3g}  CFL {report.max_cfl:.3g}  "
