@@ -11,7 +11,6 @@ from rich.console import Console
 from rich.table import Table
 
 from cfdem_collapse import presets, summary
-from cfdem_collapse.post import analyze_case
 from cfdem_collapse.render import render_case
 from cfdem_collapse.runner import RunError, choose_engine, engine_commands, load_case, run_case
 from cfdem_collapse.scene import Fluid, Particles, Scene, SceneError
@@ -149,6 +148,8 @@ def run(
 @app.command()
 def analyze(case: Annotated[Path, typer.Argument(help="case folder with a finished run")]) -> None:
     """post/series.csv (t, x_f, y_t, Ekx_p, Eky_p, E0) and figures/*.png from a run's dumps."""
+    from cfdem_collapse.post import analyze_case  # pandas, matplotlib, foamlib: 0.7 s of imports the other verbs skip
+
     try:
         series_path, figures = analyze_case(case)
     except (FileNotFoundError, ValueError) as error:

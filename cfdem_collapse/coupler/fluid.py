@@ -83,10 +83,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-try:  # optional: plain Jacobi-preconditioned CG is used without it
-    import pyamg
-except ImportError:  # pragma: no cover
-    pyamg = None
+import numba
+import pyamg
 
 try:  # optional: BLAS level-1 calls on ~1e4-long vectors are far slower multi-threaded
     from threadpoolctl import ThreadpoolController
@@ -298,85 +296,341 @@ def _take_end(x: np.ndarray, ax: int, side: int) -> tuple:
     return tuple(idx)
 
 
-def _limited_linear(r: np.ndarray) -> np.ndarray:
-    return np.clip(2.0 * r, 0.0, 1.0)
+def _op1(kind: str, n: int, per: bool) -> sp.csr_matrix:
+    """1-D interpolation/difference operators matching `_interp`, `_center`, `_dface`, `_dcell`."""
+    i = np.arange(n)
+    if kind == "dcell":
+        return _d1(n, True, per)
+    if per:
+        prev, nxt = (i - 1) % n, (i + 1) % n
+        if kind == "interp":  # face i between cells i-1, i
+            rows, cols, vals = np.r_[i, i], np.r_[i, prev], np.full(2 * n, 0.5)
+        elif kind == "center":  # cell i between faces i, i+1
+            rows, cols, vals = np.r_[i, i], np.r_[i, nxt], np.full(2 * n, 0.5)
+        else:  # dface
+            rows, cols, vals = np.r_[i, i], np.r_[i, prev], np.r_[np.ones(n), -np.ones(n)]
+        m = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+    else:
+        j = np.arange(1, n)
+        if kind == "interp":
+            rows, cols, vals = np.r_[0, j, j, n], np.r_[0, j - 1, j, n - 1], np.r_[1.0, np.full(2 * n - 2, 0.5), 1.0]
+            m = sp.csr_matrix((vals, (rows, cols)), shape=(n + 1, n))
+        elif kind == "center":
+            m = sp.csr_matrix((np.full(2 * n, 0.5), (np.r_[i, i], np.r_[i, i + 1])), shape=(n, n + 1))
+        else:  # dface: zero end rows
+            m = sp.csr_matrix((np.r_[-np.ones(n - 1), np.ones(n - 1)], (np.r_[j, j], np.r_[j - 1, j])), shape=(n + 1, n))
+    m.sum_duplicates()
+    return m
 
 
-class _Hierarchy:
-    """AMG (or Jacobi) preconditioner that is rebuilt only when CG slows down."""
-
-    def __init__(self, rebuild_iterations: int) -> None:
-        self.rebuild_iterations = rebuild_iterations
-        self.M = None
-        self.last_iterations = 10**9
-
-    def preconditioner(self, A: sp.csr_matrix) -> tuple[object, bool]:
-        rebuilt = False
-        if self.M is None or self.last_iterations > self.rebuild_iterations:
-            if pyamg is not None:
-                # pyamg's spectral-radius estimates draw from the global NumPy RNG: seed it for a
-                # reproducible hierarchy, and hand the caller's RNG state back untouched
-                state = np.random.get_state()
-                np.random.seed(12345)
-                try:
-                    ml = pyamg.smoothed_aggregation_solver(A, symmetry="symmetric", max_coarse=50)
-                finally:
-                    np.random.set_state(state)
-                self.M = ml.aspreconditioner(cycle="V")
-            else:  # pragma: no cover
-                self.M = sp.diags(1.0 / A.diagonal())
-            rebuilt = True
-        return self.M, rebuilt
+def _op3(d: int, kind: str, sizes: tuple[int, ...], per: bool) -> sp.csr_matrix:
+    """`_op1` along axis d of a C-ordered array of shape `sizes` (face-like along d for center/dcell)."""
+    n = sizes[d] if kind in ("interp", "dface") or per else sizes[d] - 1
+    return _along(d, _op1(kind, n, per), sizes)
 
 
-class _MomentumPattern:
-    """Fixed sparsity of one component's momentum matrix, filled from weight vectors by bincount.
+def _out_shape(sizes: tuple[int, ...], d: int, m: sp.spmatrix) -> tuple[int, ...]:
+    return tuple(m.shape[0] if e == d else sizes[e] for e in range(3))
 
-    A = diag(w0) + sum_d (1/h) [D^T diag(w_gam) D + P_L^T diag(w_Fl) D + P_R^T diag(w_Fr) D]
-    is linear in the weights, so each step's CSR data is one weighted bincount over precomputed
-    (row, col, coefficient, weight-index) triplets instead of sparse products.
+
+def _end_masks(shape: tuple[int, ...], d: int) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = np.zeros(shape, bool), np.zeros(shape, bool)
+    lo[_take_end(lo, d, 0)] = True
+    hi[_take_end(hi, d, 1)] = True
+    return lo.ravel(), hi.ravel()
+
+
+# ---------------------------------------------------------------------------------------------
+# compiled kernels (numba): sparse products, Jacobi sweeps, the limiter, AMG-preconditioned CG
+@numba.njit(cache=True)
+def _spmv(indptr, indices, data, x, out):
+    for i in range(len(indptr) - 1):
+        s = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            s += data[k] * x[indices[k]]
+        out[i] = s
+    return out
+
+
+@numba.njit(cache=True)
+def _limiter_flux(F, delta, im, ip, inner, out):
+    """F * 0.5 limitedLinear(r) sign(F) delta on each CV face (0 on non-periodic end faces).
+
+    `delta` has a trailing 0 (index of the missing neighbour at non-periodic ends)."""
+    for i in range(len(F)):
+        f = F[i]
+        dl = delta[i]
+        up = delta[im[i]] if f > 0 else delta[ip[i]]
+        if abs(dl) > 1e-300:
+            r = up / (1.0 if dl == 0 else dl)
+        else:
+            r = 0.0
+        lim = min(max(2.0 * r, 0.0), 1.0)
+        sg = 1.0 if f > 0 else (-1.0 if f < 0 else 0.0)
+        out[i] = f * (0.5 * lim * sg * dl) if inner[i] else 0.0
+    return out
+
+
+@numba.njit(cache=True)
+def _jacobi(indptr, indices, data, diag, b, x, r, off, tol, maxit, its):
+    """Jacobi sweeps on the (block-diagonal) momentum system until ||b_c - A_c x_c|| < tol[c].
+
+    its[c] = sweeps of component c, or -1 if it stalled (then the caller falls back to BiCGStab)."""
+    nc = len(off) - 1
+    prev = np.full(nc, np.inf)
+    for c in range(nc):
+        its[c] = -2  # running
+    for k in range(maxit + 1):
+        running = 0
+        for c in range(nc):
+            if its[c] != -2:
+                continue
+            nrm = 0.0
+            for i in range(off[c], off[c + 1]):
+                s = 0.0
+                for j in range(indptr[i], indptr[i + 1]):
+                    s += data[j] * x[indices[j]]
+                ri = b[i] - s
+                r[i] = ri
+                nrm += ri * ri
+            nrm = np.sqrt(nrm)
+            if nrm < tol[c]:
+                its[c] = k
+                continue
+            if k == maxit or (k >= 2 and nrm > 0.1 * prev[c]):
+                its[c] = -1
+                continue
+            prev[c] = nrm
+            for i in range(off[c], off[c + 1]):
+                x[i] += r[i] / diag[i]
+            running += 1
+        if running == 0:
+            break
+    return its
+
+
+@numba.njit(cache=True)
+def _gs(indptr, indices, data, x, b, forward):
+    n = len(indptr) - 1
+    for k in range(n):
+        i = k if forward else n - 1 - k
+        s = 0.0
+        dg = 0.0
+        for j in range(indptr[i], indptr[i + 1]):
+            c = indices[j]
+            if c == i:
+                dg = data[j]
+            else:
+                s += data[j] * x[c]
+        if dg != 0.0:
+            x[i] = (b[i] - s) / dg
+
+
+@numba.njit(cache=True)
+def _vcycle(A0, H, b, x, xs, bs, rs):
+    """One symmetric V-cycle (forward Gauss-Seidel down, backward up, dense coarsest solve).
+
+    A0 = finest matrix (the current one); H = the hierarchy's coarse matrices and transfers."""
+    Ap, Ai, Ax, Apo, Aio, Pp, Pi, Px, Ppo, Pio, Rp, Ri, Rx, Rpo, Rio, cinv, vo = H
+    nlev = len(vo) - 1
+    n0 = vo[1]
+    bs[:n0] = b
+    for lev in range(nlev - 1):
+        lo, hi = vo[lev], vo[lev + 1]
+        if lev == 0:
+            ip, ii, ix = A0
+        else:
+            ip = Ap[Apo[lev - 1] : Apo[lev]]
+            ii, ix = Ai[Aio[lev - 1] : Aio[lev]], Ax[Aio[lev - 1] : Aio[lev]]
+        xl, bl, rl = xs[lo:hi], bs[lo:hi], rs[lo:hi]
+        xl[:] = 0.0
+        _gs(ip, ii, ix, xl, bl, True)
+        _spmv(ip, ii, ix, xl, rl)
+        for i in range(hi - lo):
+            rl[i] = bl[i] - rl[i]
+        _spmv(Rp[Rpo[lev] : Rpo[lev + 1]], Ri[Rio[lev] : Rio[lev + 1]], Rx[Rio[lev] : Rio[lev + 1]], rl,
+              bs[hi : vo[lev + 2]])  # fmt: skip
+    lo, hi = vo[nlev - 1], vo[nlev]
+    m = hi - lo
+    for i in range(m):
+        s = 0.0
+        for j in range(m):
+            s += cinv[i * m + j] * bs[lo + j]
+        xs[lo + i] = s
+    for lev in range(nlev - 2, -1, -1):
+        lo, hi = vo[lev], vo[lev + 1]
+        if lev == 0:
+            ip, ii, ix = A0
+        else:
+            ip = Ap[Apo[lev - 1] : Apo[lev]]
+            ii, ix = Ai[Aio[lev - 1] : Aio[lev]], Ax[Aio[lev - 1] : Aio[lev]]
+        xl, rl = xs[lo:hi], rs[lo:hi]
+        _spmv(Pp[Ppo[lev] : Ppo[lev + 1]], Pi[Pio[lev] : Pio[lev + 1]], Px[Pio[lev] : Pio[lev + 1]],
+              xs[hi : vo[lev + 2]], rl)  # fmt: skip
+        for i in range(hi - lo):
+            xl[i] += rl[i]
+        _gs(ip, ii, ix, xl, bs[lo:hi], False)
+    x[:] = xs[:n0]
+
+
+@numba.njit(cache=True)
+def _pcg(A0, H, b, x, rtol, atol, maxiter, xs, bs, rs):
+    """scipy.sparse.linalg.cg's algorithm and stopping rule (||r|| < max(atol, rtol ||b||)),
+    preconditioned with `_vcycle`. Returns (iterations, info)."""
+    ip, ii, ix = A0
+    n = len(b)
+    bn = np.sqrt(np.dot(b, b))
+    if bn == 0.0:
+        x[:] = 0.0
+        return 0, 0
+    tol = max(atol, rtol * bn)
+    r = np.empty(n)
+    _spmv(ip, ii, ix, x, r)
+    for i in range(n):
+        r[i] = b[i] - r[i]
+    z, p, q = np.empty(n), np.empty(n), np.empty(n)
+    rho_prev = 1.0
+    for it in range(maxiter):
+        if np.sqrt(np.dot(r, r)) < tol:
+            return it, 0
+        _vcycle(A0, H, r, z, xs, bs, rs)
+        rho = np.dot(r, z)
+        if it > 0:
+            beta = rho / rho_prev
+            for i in range(n):
+                p[i] = p[i] * beta + z[i]
+        else:
+            p[:] = z
+        _spmv(ip, ii, ix, p, q)
+        a = rho / np.dot(p, q)
+        for i in range(n):
+            x[i] += a * p[i]
+            r[i] -= a * q[i]
+        rho_prev = rho
+    return maxiter, 1
+
+
+class _Csr:
+    """A fixed CSR operator applied by `_spmv` (no scipy dispatch per product)."""
+
+    def __init__(self, m: sp.spmatrix) -> None:
+        m = sp.csr_matrix(m)
+        m.sum_duplicates()
+        self.indptr, self.indices = m.indptr.astype(np.int32), m.indices.astype(np.int32)
+        self.data = m.data.astype(float)
+        self.shape = m.shape
+
+    def __matmul__(self, x: np.ndarray) -> np.ndarray:
+        return _spmv(self.indptr, self.indices, self.data, x, np.empty(self.shape[0]))
+
+
+class _Pattern:
+    """Fixed CSR sparsity of A(w) = sum_k T_k^T diag(w[o_k : o_k + m_k]) S_k, data = C @ w + c0.
+
+    A is linear in the weights w, so each step's CSR data is one sparse product with the
+    precomputed (slot, weight) coefficient matrix C. Rows in `identity_rows` become identity rows.
     """
 
-    def __init__(self, n: int, terms: list[tuple[sp.csr_matrix, sp.csr_matrix]], bmask: np.ndarray) -> None:
-        rows, cols, coef, widx = [np.arange(n)], [np.arange(n)], [np.ones(n)], [np.arange(n)]
-        offset = n
-        self.sizes = []
-        for T, S in terms:  # entry (i, j) += T[f, i] * w_f * S[f, j]
+    def __init__(self, n: int, terms: list[tuple[sp.spmatrix, sp.spmatrix, int]], n_w: int,
+                 identity_rows: np.ndarray | None = None) -> None:  # fmt: skip
+        rows, cols, coef, widx = [np.arange(n)], [np.arange(n)], [np.zeros(n)], [np.zeros(n, dtype=np.int64)]
+        for T, S, off in terms:  # entry (i, j) += T[f, i] * w[off + f] * S[f, j]
             Tc = T.tocoo()
             S = S.tocsr()
             f, i, t = Tc.row, Tc.col, Tc.data
-            for k in range(int(np.diff(S.indptr).max(initial=0))):  # rows of S: at most two entries
+            for k in range(int(np.diff(S.indptr).max(initial=0))):
                 pos = S.indptr[f] + k
                 ok = pos < S.indptr[f + 1]
                 pos = pos[ok]
                 rows.append(i[ok])
                 cols.append(S.indices[pos])
                 coef.append(t[ok] * S.data[pos])
-                widx.append(offset + f[ok])
-            offset += T.shape[0]
-            self.sizes.append(T.shape[0])
+                widx.append(off + f[ok])
         rows, cols = np.concatenate(rows), np.concatenate(cols)
-        self.coef, self.widx = np.concatenate(coef), np.concatenate(widx)
-        keys, self.slot = np.unique(rows.astype(np.int64) * n + cols, return_inverse=True)
+        coef, widx = np.concatenate(coef), np.concatenate(widx)
+        keys, slot = np.unique(rows.astype(np.int64) * n + cols, return_inverse=True)
         self.indices = (keys % n).astype(np.int32)
         r = keys // n
         self.indptr = np.searchsorted(r, np.arange(n + 1)).astype(np.int32)
-        self.nnz = len(keys)
-        self.n = n
-        self.diag_slot = np.searchsorted(keys, np.arange(n, dtype=np.int64) * n + np.arange(n))
-        self.keep = ~bmask[r]  # boundary rows become identity rows
-        self.bdiag = self.diag_slot[bmask]
+        self.nnz, self.n = len(keys), n
+        self.diag_slot = np.searchsorted(keys, np.arange(n, dtype=np.int64) * (n + 1))
+        keep = np.ones(n, bool) if identity_rows is None else ~identity_rows
+        self.C = _Csr(sp.csr_matrix((coef * keep[r[slot]], (slot, widx)), shape=(self.nnz, n_w)))
+        self.c0 = np.zeros(self.nnz)
+        if identity_rows is not None:
+            self.c0[self.diag_slot[identity_rows]] = 1.0
 
-    def matrix(self, weights: np.ndarray) -> sp.csr_matrix:
-        data = np.bincount(self.slot, weights=self.coef * weights[self.widx], minlength=self.nnz)
-        data *= self.keep
-        data[self.bdiag] = 1.0
+    def data(self, w: np.ndarray) -> np.ndarray:
+        out = self.C @ w
+        out += self.c0
+        return out
+
+    def scipy(self, data: np.ndarray) -> sp.csr_matrix:
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
 
-    def offdiag(self, A: sp.csr_matrix) -> sp.csr_matrix:
-        data = A.data.copy()
-        data[self.diag_slot] = 0.0
-        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+
+class _PressureSolver:
+    """CG preconditioned by a smoothed-aggregation V-cycle (pyamg hierarchy, compiled cycle).
+
+    The hierarchy is rebuilt only when CG needs more than ``rebuild_iterations`` iterations
+    (alpha/Ksl change every coupled step but slowly); the finest level always uses the current
+    matrix, the coarse levels are those of the matrix the hierarchy was built from.
+    """
+
+    def __init__(self, rebuild_iterations: int) -> None:
+        self.rebuild_iterations = rebuild_iterations
+        self.H = None
+        self.last_iterations = 10**9
+        self.base_iterations = 0  # of the first solve with a fresh hierarchy
+
+    def _build(self, A: sp.csr_matrix) -> None:
+        # pyamg's spectral-radius estimates draw from the global NumPy RNG: seed it for a
+        # reproducible hierarchy, and hand the caller's RNG state back untouched
+        state = np.random.get_state()
+        np.random.seed(12345)
+        try:
+            ml = pyamg.smoothed_aggregation_solver(A, symmetry="symmetric", max_coarse=50)
+        finally:
+            np.random.set_state(state)
+        lev = ml.levels
+        i32, i64 = np.int32, np.int64
+
+        def cat(mats):  # concatenated CSR arrays; matrix k is [po[k] : po[k + 1]], [io[k] : io[k + 1]]
+            mats = [sp.csr_matrix(m) for m in mats]
+            ptr = [m.indptr.astype(i32) for m in mats]
+            ind = [m.indices.astype(i32) for m in mats]
+            po = np.cumsum([0] + [len(p) for p in ptr]).astype(i64)
+            io = np.cumsum([0] + [len(p) for p in ind]).astype(i64)
+            return (np.concatenate(ptr or [np.zeros(0, i32)]), np.concatenate(ind or [np.zeros(0, i32)]),
+                    np.concatenate([m.data.astype(float) for m in mats] or [np.zeros(0)]), po, io)  # fmt: skip
+
+        Ap, Ai, Ax, Apo, Aio = cat([lv.A for lv in lev[1:]])  # coarse level l is matrix l - 1
+        Pp, Pi, Px, Ppo, Pio = cat([lv.P for lv in lev[:-1]])
+        Rp, Ri, Rx, Rpo, Rio = cat([lv.R for lv in lev[:-1]])
+        cinv = np.linalg.pinv(lev[-1].A.toarray()).ravel()
+        vo = np.cumsum([0] + [lv.A.shape[0] for lv in lev]).astype(i64)
+        self.H = (Ap, Ai, Ax, Apo, Aio, Pp, Pi, Px, Ppo, Pio, Rp, Ri, Rx, Rpo, Rio, cinv, vo)
+        self.work = (np.zeros(vo[-1]), np.zeros(vo[-1]), np.zeros(vo[-1]))
+
+    def solve(self, pat: _Pattern, data: np.ndarray, b: np.ndarray, x: np.ndarray, rtol: float, atol: float,
+              ) -> tuple[np.ndarray, int, bool]:  # fmt: skip
+        rebuilt = False
+        if self.H is None or self.last_iterations > max(self.rebuild_iterations, 1.5 * self.base_iterations):
+            self._build(pat.scipy(data))
+            rebuilt = True
+        A0 = (pat.indptr, pat.indices, data)
+        x = x.copy()
+        it, info = _pcg(A0, self.H, b, x, rtol, atol, 1000, *self.work)
+        self.last_iterations = it
+        if rebuilt:
+            self.base_iterations = it
+        if info != 0:  # retry with a fresh hierarchy
+            self._build(pat.scipy(data))
+            rebuilt = True
+            it2, info = _pcg(A0, self.H, b, x, rtol, atol, 2000, *self.work)
+            it += it2
+            self.last_iterations = self.base_iterations = it2
+        return x, it, rebuilt
 
 
 # ---------------------------------------------------------------------------------------------
@@ -440,16 +694,11 @@ class FluidSolver:
         self.n_cells = int(np.prod(N))
         # pressure difference operators: cells -> d-faces
         self.Dp = [_along(d, _d1(N[d], False, per[d]), N) for d in range(3)]
-        self.DpT = [m.T.tocsr() for m in self.Dp]
         # momentum operators per component c and direction d
-        self.D, self.DT, self.PLT, self.PRT = {}, {}, {}, {}
+        self.D = {}
         for c in range(3):
             for d in range(3):
-                Dm = _along(d, _d1(self.F[c][d] if d != c else N[d], d == c, per[d]), self.F[c])
-                self.D[c, d] = Dm
-                self.DT[c, d] = Dm.T.tocsr()
-                self.PLT[c, d] = (Dm < 0).astype(float).T.tocsr()
-                self.PRT[c, d] = (Dm > 0).astype(float).T.tocsr()
+                self.D[c, d] = _along(d, _d1(self.F[c][d] if d != c else N[d], d == c, per[d]), self.F[c])
         # boundary (identity) rows of each component's matrix
         self.bmask = []
         for c in range(3):
@@ -458,24 +707,154 @@ class FluidSolver:
                 m[_take_end(m, c, 0)] = True
                 m[_take_end(m, c, 1)] = True
             self.bmask.append(m.ravel())
-        self._pattern = [
-            _MomentumPattern(
-                int(np.prod(self.F[c])),
-                [(T, self.D[c, d]) for d in range(3) for T in (self.D[c, d], self.PLT[c, d].T, self.PRT[c, d].T)],
-                self.bmask[c],
-            )
-            for c in range(3)
-        ]
         self.singular = not any(isinstance(self.bc.face(d, s), Outlet) for d in range(3) for s in (0, 1))
-        self._amg = _Hierarchy(amg_rebuild_iterations)
+        self._build_operators()
+        self._psolver = _PressureSolver(amg_rebuild_iterations)
+        #: per PISO corrector, its pressure of the previous and the last step (initial guesses)
+        self._p_hist: list[tuple[np.ndarray | None, np.ndarray]] = []
 
         self.uf = [np.zeros(self.F[c]) for c in range(3)]
         self.p = np.zeros(N)
         self.alpha = np.ones(N)
         self.ksl = np.zeros(N)
         self.us = np.zeros(N + (3,))
+        self._bc_values()
         self._apply_boundary_values(self.uf)
         self.last_report: StepReport | None = None
+
+    def _build_operators(self) -> None:
+        """Every linear map of a step as a fixed CSR operator on stacked vectors (done once).
+
+        Stacked layouts: face unknowns U = (u_0, u_1, u_2) (C order each); CV faces of the momentum
+        control volumes, block k = 3 c + d (component c, direction d) on grid ``cv_shape[k]``.
+        """
+        N, per, F, h, nu = self.N, self.per, self.F, self.h, self.nu
+        n = self.n_cells
+        self._uo = np.cumsum([0] + [int(np.prod(F[c])) for c in range(3)])
+        nU = int(self._uo[-1])
+        bmask = np.concatenate(self.bmask)
+        self._bm = np.flatnonzero(bmask)
+        interp = [_op3(c, "interp", N, per[c]) for c in range(3)]
+        inlet, fix = np.zeros(nU, bool), np.arange(nU)
+        kfac, self._end_rows = np.full(nU, 1.0 / h), []
+        for c in range(3):
+            if per[c]:
+                continue
+            idx = np.arange(self._uo[c], self._uo[c + 1]).reshape(F[c])
+            for s in (0, 1):
+                end, inner = idx[_take_end(idx, c, s)].ravel(), idx[self._inner_index(c, s)].ravel()
+                bc = self.bc.face(c, s)
+                self._end_rows.append((c, s, end))
+                if isinstance(bc, Outlet):
+                    fix[end] = inner  # zero-gradient rA and HbyA on outlet faces
+                    kfac[end] *= 2.0  # half-cell distance to the fixed pressure
+                else:
+                    kfac[end] = 0.0  # no pressure coupling through wall/inlet faces
+                    inlet[end] = isinstance(bc, Inlet)
+        self._fix = fix if np.any(fix != np.arange(nU)) else None
+        self._kfac, self._inlet = kfac, inlet
+        I_all = sp.vstack(interp).tocsr()
+        self._I = _Csr(I_all)
+        self._E = _Csr(sp.diags((~inlet).astype(float)) @ I_all)  # face_alpha without inlet values
+        sel = [sp.csr_matrix((np.ones(n), (np.arange(n), 3 * np.arange(n) + c)), shape=(n, 3 * n)) for c in range(3)]
+        self._Iv = _Csr(sp.vstack([interp[c] @ sel[c] for c in range(3)]))  # (n, 3) fields -> faces
+        self._G = _Csr(sp.vstack([_op3(c, "dface", N, per[c]) for c in range(3)]) / h)
+        self._Div = _Csr(sp.hstack([_op3(c, "dcell", F[c], per[c]) for c in range(3)]))
+        Dp = sp.vstack(self.Dp).tocsr()
+        self._Dp, self._DpT = _Csr(Dp), _Csr(Dp.T)
+        self._ppat = _Pattern(n, [(Dp / h, Dp, 0)], nU)
+
+        # momentum: CV-face blocks
+        cv_shape, Dblocks, MF, MG = [], [], [], []
+        for c in range(3):
+            for d in range(3):
+                shp = _out_shape(F[c], d, _d1(F[c][d] if d != c else N[d], d == c, per[d]))
+                cv_shape.append(shp)
+                if d == c:
+                    MF.append([_op3(c, "center", F[c], per[c]) if e == c else None for e in range(3)])
+                    MG.append(sp.identity(n, format="csr"))
+                else:
+                    MF.append([_op3(c, "interp", F[d], per[c]) if e == d else None for e in range(3)])
+                    MG.append(_op3(d, "interp", F[c], per[d]) @ interp[c])
+        sizes = [int(np.prod(s)) for s in cv_shape]
+        co = np.cumsum([0] + sizes)
+        nCV = int(co[-1])
+        self._co, self._nCV = co, nCV
+        outlet_cv, dirL, dirU, inner = np.zeros(nCV, bool), np.zeros(nCV, bool), np.zeros(nCV, bool), np.ones(nCV, bool)
+        im, ip = np.empty(nCV, np.int64), np.empty(nCV, np.int64)
+        self._cv_dirichlet = []  # (rows, c, side, bc face) for the boundary-value vector g
+        for k, shp in enumerate(cv_shape):
+            c, d = divmod(k, 3)
+            idx = np.arange(co[k], co[k + 1]).reshape(shp)
+            m, p_ = np.roll(idx, 1, axis=d), np.roll(idx, -1, axis=d)
+            if not per[d]:
+                m[_take_end(m, d, 0)] = nCV  # missing neighbour: the trailing 0 of delta
+                p_[_take_end(p_, d, 1)] = nCV
+                inner[idx[_take_end(idx, d, 0)].ravel()] = False
+                inner[idx[_take_end(idx, d, 1)].ravel()] = False
+            im[co[k] : co[k + 1]], ip[co[k] : co[k + 1]] = m.ravel(), p_.ravel()
+            if d == c or per[d]:
+                continue
+            for s in (0, 1):
+                rows = idx[_take_end(idx, d, s)].ravel()
+                if isinstance(self.bc.face(d, s), Outlet):
+                    outlet_cv[rows] = True
+                else:
+                    (dirL if s == 0 else dirU)[rows] = True
+                    self._cv_dirichlet.append((rows, c, d, s))
+        self._im, self._ip, self._inner = im, ip, inner
+        self._dirL, self._dirU = np.flatnonzero(dirL), np.flatnonzero(dirU)
+        gfac = np.where(outlet_cv, 0.0, np.where(dirL | dirU, 2.0, 1.0)) * (nu / h / h)
+        self._MF = _Csr(sp.diags((~outlet_cv).astype(float)) @ sp.bmat(MF, format="csr"))
+        self._MG = _Csr(sp.diags(gfac) @ sp.vstack(MG))
+        wL = np.full(nCV, 0.5)
+        wR = np.full(nCV, 0.5)
+        wR[dirL] = 1.0
+        wL[dirU] = 1.0
+        self._wL, self._wR = wL / h, wR / h
+        Dall = sp.block_diag([sp.vstack([self.D[c, d] for d in range(3)]) for c in range(3)], format="csr")
+        PL, PR = (Dall < 0).astype(float).tocsr(), (Dall > 0).astype(float).tocsr()
+        self._Dall, self._DallT = _Csr(Dall), _Csr(Dall.T)
+        self._Hb_full = sp.hstack([Dall.T, PL.T, PR.T]).tocsc()
+        I_U = sp.identity(nU, format="csr")
+        self._mpat = _Pattern(nU, [(I_U, I_U, 0), (Dall, Dall, nU), (PL, Dall, nU + nCV), (PR, Dall, nU + 2 * nCV)],
+                              nU + 3 * nCV, bmask)  # fmt: skip
+        if self.transpose:  # div(eps nu dev2(T(grad U))) = T1 @ ((Ma @ alpha) * (T0 @ U))
+            T0, Ma, T1 = [], [], [[None] * 9 for _ in range(3)]
+            for c in range(3):
+                for d in range(3):
+                    k = 3 * c + d
+                    if d == c:
+                        T0.append([((1.0 if e == c else 0.0) - 2.0 / 3.0) * _op3(e, "dcell", F[e], per[e]) / h
+                                   for e in range(3)])  # fmt: skip
+                        Ma.append(nu * sp.identity(n, format="csr"))
+                        T1[c][k] = _op3(c, "dface", N, per[c]) / h
+                    else:
+                        T0.append([_op3(c, "dface", F[d], per[c]) / h if e == d else None for e in range(3)])
+                        Ma.append(nu * (_op3(d, "interp", F[c], per[d]) @ interp[c]))
+                        eshape = _out_shape(F[d], c, _op1("dface", F[d][c], per[c]))
+                        T1[c][k] = _op3(d, "dcell", eshape, per[d]) / h
+            self._T0, self._Ma, self._T1 = _Csr(sp.bmat(T0)), _Csr(sp.vstack(Ma)), _Csr(sp.bmat(T1))
+
+    def _bc_values(self) -> None:
+        """The parts of the operators that hold boundary values (set_boundaries may change them)."""
+        nU, nCV = int(self._uo[-1]), self._nCV
+        e0, gpb, g = np.zeros(nU), np.zeros(nU), np.zeros(nCV)
+        for c, s, end in self._end_rows:
+            bc = self.bc.face(c, s)
+            if isinstance(bc, Inlet):
+                e0[end] = bc.alpha
+            elif isinstance(bc, Outlet):
+                gpb[end] = -bc.p if s == 0 else bc.p
+        for rows, c, d, s in self._cv_dirichlet:
+            ub = self.bc.face(d, s).velocity[c]
+            g[rows] = -ub if s == 0 else ub
+        self._e0, self._g = e0, g
+        self._gpb = gpb if gpb.any() else None
+        g3 = np.tile(g, 3)
+        nz = np.flatnonzero(g3)
+        self._gcols, self._gvals = nU + nz, g3[nz]
+        self._Hb = _Csr(self._Hb_full[:, nz]) if len(nz) else None
 
     # ---------------------------------------------------------------- geometry / fields
     @property
@@ -506,6 +885,7 @@ class FluidSolver:
                 if type(boundaries.face(d, s)) is not type(self.bc.face(d, s)):
                     raise ValueError("set_boundaries may change values only, not BC kinds")
         self.bc = boundaries
+        self._bc_values()
         self._apply_boundary_values(self.uf)
 
     def face_alpha(self, alpha: np.ndarray, c: int) -> np.ndarray:
@@ -555,171 +935,130 @@ class FluidSolver:
         us: np.ndarray | None = None,
         f_expl: np.ndarray | None = None,
     ) -> StepReport:
-        """Advance by dt. alpha, alpha_old, ksl: (nx, ny, nz); us, f_expl: (nx, ny, nz, 3).
-
-        Defaults: alpha = 1, alpha_old = alpha (no d eps/dt), ksl = 0, us = 0, f_expl = 0.
-        """
         t0 = time.perf_counter()
-        N, per, h, dt, nu, rho = self.N, self.per, self.h, self.dt, self.nu, self.rho
+        N, h, dt, rho = self.N, self.h, self.dt, self.rho
         alpha = np.ones(N) if alpha is None else np.asarray(alpha, float).reshape(N)
         alpha_old = alpha if alpha_old is None else np.asarray(alpha_old, float).reshape(N)
         ksl = np.zeros(N) if ksl is None else np.asarray(ksl, float).reshape(N)
         us = np.zeros(N + (3,)) if us is None else np.asarray(us, float).reshape(N + (3,))
-        f_expl = np.zeros(N + (3,)) if f_expl is None else np.asarray(f_expl, float).reshape(N + (3,))
         self.alpha, self.ksl, self.us = alpha, ksl, us
         report = StepReport(0.0, 0.0)
-        ddt_eps = (alpha - alpha_old) / dt if self.ddt_alpha else np.zeros(N)
+        ddt_eps = ((alpha - alpha_old) / dt if self.ddt_alpha else np.zeros(N)).ravel()
+        uo, nCV = self._uo, self._nCV
+        nU = int(uo[-1])
+        a = alpha.ravel()
 
-        u_old = [x.copy() for x in self.uf]
-        eps_f = [self.face_alpha(alpha, c) for c in range(3)]
-        # convecting flux (superficial, per unit area): new eps_f times old interstitial U_f (facts 1.1 step 5)
-        q_conv = [eps_f[c] * u_old[c] for c in range(3)]
+        u_old = np.concatenate([x.ravel() for x in self.uf])
+        eps_f = self._E @ a
+        eps_f += self._e0
+        if alpha_old is alpha:
+            epsold_f = eps_f
+        else:
+            epsold_f = self._E @ alpha_old.ravel()
+            epsold_f += self._e0
+        kf = self._I @ ksl.ravel()
+        kf /= rho
+
+        # ---- momentum matrices (all three components as one block-diagonal system)
+        # weights w = [diagonal | gamma/h | F wL/h | F wR/h] of the fixed pattern (see _Pattern)
+        w = np.empty(nU + 3 * nCV)
+        np.divide(epsold_f, dt, out=w[:nU])
+        w[:nU] += kf
+        b = epsold_f * u_old / dt
+        b += kf * (self._Iv @ us.ravel())
+        if f_expl is not None:
+            b += (self._Iv @ np.asarray(f_expl, float).ravel()) / rho
         if self.transpose:
-            tr = self._transpose_term(alpha, u_old)
-
-        # ---- momentum matrices
-        A, b = [], []
-        for c in range(3):
-            epsold_f = self.face_alpha(alpha_old, c)
-            kf = _interp(ksl, c, per[c]) / rho
-            diag = epsold_f / dt + kf
-            rhs = (
-                epsold_f * u_old[c] / dt
-                + kf * _interp(us[..., c], c, per[c])
-                + _interp(f_expl[..., c], c, per[c]) / rho
-            )
-            if self.transpose:
-                rhs = rhs + tr[c]
-            rhs = rhs.ravel()
-            weights = [diag.ravel()]
-            for d in range(3):
-                Dm = self.D[c, d]
-                if d == c:
-                    F = _center(q_conv[c], c, per[c])
-                    gam = alpha * nu / h
-                    g = np.zeros(F.shape)
-                    bnd = []
-                else:
-                    F = _interp(q_conv[d], c, per[c])
-                    gam = _interp(_interp(alpha, c, per[c]), d, per[d]) * nu / h
-                    g = np.zeros(F.shape)
-                    bnd = [] if per[d] else [0, 1]
-                wL = np.full(F.shape, 0.5)
-                wR = np.full(F.shape, 0.5)
-                if self.convection != "linear":
-                    wL = (F < 0).astype(float)
-                    wR = (F > 0).astype(float)
-                for s in bnd:
-                    ix = _take_end(F, d, s)
-                    bc = self.bc.face(d, s)
-                    if isinstance(bc, Outlet):
-                        F[ix] = 0.0
-                        gam[ix] = 0.0
-                    else:
-                        ub = bc.velocity[c]  # Wall or Inlet
-                        gam[ix] *= 2.0  # half-cell distance to the boundary face
-                        g[ix] = -ub if s == 0 else ub
-                        (wR if s == 0 else wL)[ix] = 1.0  # Dirichlet face value
-                gam_r, Fl, Fr, g_r = gam.ravel(), (F * wL).ravel(), (F * wR).ravel(), g.ravel()
-                weights += [gam_r / h, Fl / h, Fr / h]
-                rhs -= (self.DT[c, d] @ (gam_r * g_r) + self.PLT[c, d] @ (Fl * g_r) + self.PRT[c, d] @ (Fr * g_r)) / h
-                if self.convection == "limitedLinear":
-                    rhs += self._deferred_correction(Dm, u_old[c].ravel(), g_r, F, d, per[d]) / h
-            bm = self.bmask[c]
-            Ac = self._pattern[c].matrix(np.concatenate(weights))
-            rhs[bm] = u_old[c].ravel()[bm]
-            A.append(Ac)
-            b.append(rhs)
+            b += self._T1 @ ((self._Ma @ a) * (self._T0 @ u_old))
+        F = self._MF @ (eps_f * u_old)  # convecting flux on the CV faces (new eps_f, old U)
+        M = self._MG
+        _spmv(M.indptr, M.indices, M.data, a, w[nU : nU + nCV])
+        Fl, Fr = w[nU + nCV : nU + 2 * nCV], w[nU + 2 * nCV :]
+        if self.convection == "linear":
+            np.multiply(F, self._wL, out=Fl)
+            np.multiply(F, self._wR, out=Fr)
+        else:  # upwind weights; Dirichlet boundary faces take the boundary value
+            np.minimum(F, 0.0, out=Fl)
+            np.maximum(F, 0.0, out=Fr)
+            Fl[self._dirU] = F[self._dirU]
+            Fr[self._dirL] = F[self._dirL]
+            Fl *= 1.0 / h
+            Fr *= 1.0 / h
+        if self._Hb is not None:
+            b -= self._Hb @ (w[self._gcols] * self._gvals)
+        if self.convection == "limitedLinear":
+            delta = np.empty(nCV + 1)
+            M = self._Dall
+            _spmv(M.indptr, M.indices, M.data, u_old, delta[:nCV])
+            delta[:nCV] += self._g
+            delta[nCV] = 0.0
+            corr = _limiter_flux(F, delta, self._im, self._ip, self._inner, np.empty(nCV))
+            b += (self._DallT @ corr) / h
+        data = self._mpat.data(w)
+        b[self._bm] = u_old[self._bm]
 
         # ---- predictor with the old pressure
-        u = []
-        for c in range(3):
-            gp = self._grad_p_faces(self.p, c).ravel()
-            rhs = b[c] - eps_f[c].ravel() * gp
-            rhs[self.bmask[c]] = b[c][self.bmask[c]]
-            uc, it = self._solve_momentum(A[c], rhs, self.uf[c].ravel())
-            report.momentum_iterations.append(it)
-            u.append(uc)
+        rhs = b - eps_f * (self._G @ self.p.ravel())
+        diag = data[self._mpat.diag_slot]
+        u = self._solve_momentum(data, diag, rhs, u_old.copy(), report)
 
         # ---- PISO correctors
-        aP = [A[c].diagonal() for c in range(3)]
-        rA = [1.0 / aP[c] for c in range(3)]
-        O = [self._pattern[c].offdiag(A[c]) for c in range(3)]
-        rA_f = [rA[c].reshape(self.F[c]).copy() for c in range(3)]
-        for c in range(3):  # outlet faces: rA of the adjacent interior face (zero-gradient)
-            if per[c]:
-                continue
-            for s in (0, 1):
-                if isinstance(self.bc.face(c, s), Outlet):
-                    rA_f[c][_take_end(rA_f[c], c, s)] = rA_f[c][self._inner_index(c, s)]
-        K, gpb, couple = [], [], []
-        for d in range(3):
-            Kd = eps_f[d] ** 2 * rA_f[d] / h
-            gd = np.zeros(self.F[d])
-            cm = np.ones(self.F[d], dtype=bool)
-            if not per[d]:
-                for s in (0, 1):
-                    ix = _take_end(Kd, d, s)
-                    bc = self.bc.face(d, s)
-                    if isinstance(bc, Outlet):
-                        Kd[ix] *= 2.0
-                        gd[ix] = -bc.p if s == 0 else bc.p
-                    else:
-                        Kd[ix] = 0.0
-                        cm[ix] = False
-            K.append(Kd.ravel())
-            gpb.append(gd.ravel())
-            couple.append(cm.ravel())
-        Ap = (
-            sum(
-                (self.DpT[d] @ sp.diags(K[d]) @ self.Dp[d] for d in range(3)),
-                sp.csr_matrix((self.n_cells, self.n_cells)),
-            )
-            / h
-        )
-        Ap = Ap.tocsr()
-        if self.singular:  # no Dirichlet p anywhere: reference cell 0 as OpenFOAM's setReference does
-            Ap = (Ap + sp.csr_matrix(([Ap[0, 0]], ([0], [0])), shape=Ap.shape)).tocsr()
-        rhs_bc = -sum(self.DpT[d] @ (K[d] * gpb[d]) for d in range(3)) / h
-        M, report.amg_rebuilt = self._amg.preconditioner(Ap)
-        p = self.p.ravel().copy()
-        for _ in range(self.n_correctors):
-            hbya = []
-            for c in range(3):
-                hc = (b[c] - O[c] @ u[c]) / aP[c]
-                hc = hc.reshape(self.F[c])
-                if not per[c]:
-                    for s in (0, 1):
-                        if isinstance(self.bc.face(c, s), Outlet):
-                            hc[_take_end(hc, c, s)] = hc[self._inner_index(c, s)]
-                hbya.append(hc)
-            divq = sum(self.DpT[d] @ (eps_f[d] * hbya[d]).ravel() for d in range(3)) * (-1.0 / h)
-            rhs_p = -divq - ddt_eps.ravel() + rhs_bc
+        rA_f = 1.0 / diag
+        if self._fix is not None:
+            rA_f = rA_f[self._fix]
+        K = eps_f**2 * rA_f * self._kfac  # eps_f^2 rA_f / Delta; 0 on wall/inlet faces
+        pdata = self._ppat.data(K)
+        rhs_bc = None if self._gpb is None else -(self._DpT @ (K * self._gpb)) / h
+        cu = rA_f * eps_f * self._kfac
+        odata = data.copy()
+        odata[self._mpat.diag_slot] = 0.0
+        ind, ptr = self._mpat.indices, self._mpat.indptr
+        hist, new = self._p_hist, []
+        p = self.p.ravel()
+        for j in range(self.n_correctors):
+            hbya = b - _spmv(ptr, ind, odata, u, np.empty(nU))
+            hbya /= diag
+            if self._fix is not None:
+                hbya = hbya[self._fix]
+            rhs_p = (self._DpT @ (eps_f * hbya)) * (1.0 / h)
+            rhs_p -= ddt_eps
+            if rhs_bc is not None:
+                rhs_p += rhs_bc
             if self.singular:
                 mean = rhs_p.mean()
                 report.incompatibility = float(mean)
-                rhs_p = rhs_p - mean
-            p, it = self._solve_pressure(Ap, rhs_p, p, M)
+                rhs_p -= mean
+            # initial guess: this corrector's pressure of the last steps, extrapolated (see _p_hist)
+            if j < len(hist):
+                if j == 0:
+                    p = 2.0 * hist[0][1] - hist[0][0] if hist[0][0] is not None else hist[0][1]
+                else:
+                    p = hist[j][1] + (new[j - 1] - hist[j - 1][1])
+            p, it, rebuilt = self._psolver.solve(self._ppat, pdata, rhs_p, p, self.p_rtol, self.p_atol)
+            if self.singular:
+                # the reference-cell system A p + a_00 p_0 e_0 = b (OpenFOAM's setReference: the
+                # diagonal of cell 0 doubled) has the solution p* - p*_0 of the consistent
+                # Neumann system A p* = b (b has zero mean), with the same residual
+                p -= p[0]
+            new.append(p)
             report.pressure_iterations.append(it)
-            u = []
-            for c in range(3):
-                gradp = (self.Dp[c] @ p + gpb[c]) * (K[c] / (eps_f[c].ravel() ** 2 * rA_f[c].ravel() + 1e-300))
-                # K / (eps^2 rA) = 1/Delta on coupled faces, 0 on wall/inlet faces
-                uc = hbya[c].ravel() - rA_f[c].ravel() * eps_f[c].ravel() * gradp
-                uc = np.where(couple[c], uc, hbya[c].ravel())
-                u.append(uc)
+            report.amg_rebuilt |= rebuilt
+            gradp = self._Dp @ p
+            if self._gpb is not None:
+                gradp += self._gpb
+            u = hbya - cu * gradp
+        self._p_hist = [(hist[j][1] if j < len(hist) else None, new[j]) for j in range(self.n_correctors)]
         self.p = p.reshape(N)
-        self.uf = [u[c].reshape(self.F[c]) for c in range(3)]
+        self.uf = [u[uo[c] : uo[c + 1]].reshape(self.F[c]) for c in range(3)]
         self._apply_boundary_values(self.uf)
         self.t += dt
 
         # ---- diagnostics
-        q = [self.face_alpha(alpha, c) * self.uf[c] for c in range(3)]
-        cont = ddt_eps + sum(_dcell(q[c], c, per[c]) for c in range(3)) / h
+        cont = ddt_eps + (self._Div @ (eps_f * u)) / h
         report.continuity_error = float(np.abs(cont).mean())
         report.continuity_net = float(cont.mean())
-        report.continuity_error_full = float(np.abs(cont - ddt_eps + (alpha - alpha_old) / dt).mean())
-        report.max_cfl = float(max(np.abs(x).max() for x in self.uf) * dt / h)
+        report.continuity_error_full = float(np.abs(cont - ddt_eps + (a - alpha_old.ravel()) / dt).mean())
+        report.max_cfl = float(np.abs(u).max() * dt / h)
         report.wall_time = time.perf_counter() - t0
         self.last_report = report
         return report
@@ -730,75 +1069,37 @@ class FluidSolver:
         idx[c] = 1 if s == 0 else self.F[c][c] - 2
         return tuple(idx)
 
-    def _grad_p_faces(self, p: np.ndarray, c: int) -> np.ndarray:
-        """grad_c p on the c-faces (interior faces; 0 on non-periodic end faces)."""
-        return _dface(p.reshape(self.N), c, self.per[c]) / self.h
+    def _solve_momentum(self, data: np.ndarray, diag: np.ndarray, b: np.ndarray, x: np.ndarray,
+                        report: StepReport) -> np.ndarray:  # fmt: skip
+        """A x = b per component to ||r_c|| < u_rtol ||b_c|| (BiCGStab's rule, as scipy's).
 
-    def _deferred_correction(self, Dm, u: np.ndarray, g: np.ndarray, F: np.ndarray, d: int, per: bool) -> np.ndarray:
-        """D^T (F * (u_f^limitedLinear - u_f^upwind)) with the old velocity (see module docstring)."""
-        delta = (Dm @ u + g).reshape(F.shape)  # u_R - u_L on each CV face
-        y = _mv(delta, d)
-        if per:
-            dm, dp = np.roll(y, 1, axis=0), np.roll(y, -1, axis=0)
-        else:
-            zero = np.zeros_like(y[:1])
-            dm = np.concatenate([zero, y[:-1]], axis=0)
-            dp = np.concatenate([y[1:], zero], axis=0)
-        dm, dp = np.moveaxis(dm, 0, d), np.moveaxis(dp, 0, d)
-        upstream = np.where(F > 0, dm, dp)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r = np.where(np.abs(delta) > 1e-300, upstream / np.where(delta == 0, 1.0, delta), 0.0)
-        corr = 0.5 * _limited_linear(r) * np.sign(F) * delta
-        if not per:  # boundary CV faces carry Dirichlet values: no correction there
-            for s in (0, 1):
-                corr[_take_end(corr, d, s)] = 0.0
-        return Dm.T @ (F * corr).ravel()
-
-    def _transpose_term(self, alpha: np.ndarray, uf: list[np.ndarray]) -> list[np.ndarray]:
-        """div(eps nu dev2(T(grad U))) on each component's faces (explicit, old U)."""
-        per, h, nu = self.per, self.h, self.nu
-        divu = sum(_dcell(uf[d], d, per[d]) for d in range(3)) / h
-        out = []
+        With CFL << 1 and dt << h^2/nu the matrix is strongly diagonally dominant and a few Jacobi
+        sweeps converge; components where Jacobi stalls are solved by Jacobi-preconditioned BiCGStab.
+        """
+        uo = self._uo
+        bn = np.sqrt(np.add.reduceat(b * b, uo[:-1]))
+        tol = np.maximum(self.u_rtol * bn, self.u_rtol * 1e-3 * (bn + 1e-300))
+        its = _jacobi(self._mpat.indptr, self._mpat.indices, data, diag, b, x, np.empty(len(b)), uo, tol, 30,
+                      np.empty(3, np.int64))  # fmt: skip
         for c in range(3):
-            s_cc = alpha * nu * (_dcell(uf[c], c, per[c]) / h - (2.0 / 3.0) * divu)
-            term = _dface(s_cc, c, per[c]) / h
-            for d in range(3):
-                if d == c:
-                    continue
-                e = _interp(_interp(alpha, c, per[c]), d, per[d]) * nu * _dface(uf[d], c, per[c]) / h
-                term = term + _dcell(e, d, per[d]) / h
-            out.append(term)
-        return out
+            sl = slice(uo[c], uo[c + 1])
+            if bn[c] == 0.0:  # as scipy: the solution of A x = 0
+                x[sl] = 0.0
+            elif its[c] < 0:
+                A = self._mpat.scipy(data)[sl, sl]
+                count = [0]
 
-    def _solve_momentum(self, A: sp.csr_matrix, b: np.ndarray, x0: np.ndarray) -> tuple[np.ndarray, int]:
-        count = [0]
+                def cb(_x, count=count):
+                    count[0] += 1
 
-        def cb(_x):
-            count[0] += 1
-
-        Minv = sp.diags(1.0 / A.diagonal())
-        bn = np.linalg.norm(b)
-        x, info = spla.bicgstab(
-            A, b, x0=x0, rtol=self.u_rtol, atol=self.u_rtol * 1e-3 * (bn + 1e-300), M=Minv, maxiter=500, callback=cb
-        )
-        if info != 0:
-            x = spla.spsolve(A.tocsc(), b)
-        return x, count[0]
-
-    def _solve_pressure(self, A, b, x0, M) -> tuple[np.ndarray, int]:
-        count = [0]
-
-        def cb(_x):
-            count[0] += 1
-
-        x, info = spla.cg(A, b, x0=x0, rtol=self.p_rtol, atol=self.p_atol, M=M, maxiter=1000, callback=cb)
-        self._amg.last_iterations = count[0]
-        if info != 0:  # retry with a fresh hierarchy
-            self._amg.last_iterations = 10**9
-            M, _ = self._amg.preconditioner(A)
-            count[0] = 0
-            x, info = spla.cg(A, b, x0=x, rtol=self.p_rtol, atol=self.p_atol, M=M, maxiter=2000, callback=cb)
-        return x, count[0]
+                xc, info = spla.bicgstab(A, b[sl], x0=x[sl], rtol=self.u_rtol, atol=float(tol[c]),
+                                         M=sp.diags(1.0 / diag[sl]), maxiter=500, callback=cb)  # fmt: skip
+                if info != 0:
+                    xc = spla.spsolve(A.tocsc(), b[sl])
+                x[sl] = xc
+                its[c] = count[0]
+        report.momentum_iterations.extend(int(i) for i in its)
+        return x
 
     # ---------------------------------------------------------------- coupling fields
     def _cell_bvalues(self, x: np.ndarray, d: int, kind: str) -> tuple[np.ndarray, np.ndarray]:
