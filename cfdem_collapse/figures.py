@@ -53,9 +53,9 @@ def draw(series: pd.DataFrame, profiles: pd.DataFrame, scene: Scene, out_dir: Pa
     fig, ax = plt.subplots(figsize=(5, 3.6), constrained_layout=True)
     ax.plot(norm["t"], norm["Ekx_p"], "k-", label="$E^p_{kx}/E_0$")
     ax.plot(norm["t"], norm["Eky_p"], "-", color="0.55", label="$E^p_{ky}/E_0$")
-    for column, style in (("Ekx_f", "k--"), ("Eky_f", "--")):
+    for column, color in (("Ekx_f", "k"), ("Eky_f", "0.55")):
         if column in series:
-            ax.plot(norm["t"], series[column] / series["E0"], style, label=f"$E^f_{{k{column[2]}}}/E_0$")
+            ax.plot(norm["t"], series[column] / series["E0"], "--", color=color, label=f"$E^f_{{k{column[2]}}}/E_0$")
     ax.set_xlabel(tlabel)
     ax.set_ylabel("$E_k/E_0$")
     ax.set_title(title, fontsize=9)

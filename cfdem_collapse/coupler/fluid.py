@@ -49,14 +49,20 @@ One time step (PISO, facts 1.3), for each component c on its own face grid:
    ``continuity_error_full`` the same with the true (alpha - alpha_old)/dt even when
    ``ddt_alpha=False`` leaves it out of the pressure equation.
 
-Pressure: SPD 7-point matrix solved by CG preconditioned with a pyamg smoothed-aggregation
-hierarchy; the hierarchy is rebuilt only when CG needs more than ``amg_rebuild_iterations``
-iterations (alpha/Ksl change every coupled step but slowly). Without any Outlet (closed or
+Pressure: SPD 7-point matrix solved by CG (scipy's algorithm and stopping rule, compiled with
+numba) preconditioned with a smoothed-aggregation V-cycle (pyamg hierarchy; forward Gauss-Seidel
+down, backward up, dense coarsest solve). The hierarchy is rebuilt only when CG needs more than
+``amg_rebuild_iterations`` iterations; the finest level always uses the current matrix (alpha/Ksl change every coupled step but slowly). Each corrector
+starts from its own pressure of the last steps, extrapolated. Without any Outlet (closed or
 periodic box) the pressure is fixed by doubling the diagonal of cell 0 (OpenFOAM's setReference),
 and the mean of the right-hand side (a net d(eps)/dt no velocity field can satisfy) is removed
-and reported as `StepReport.incompatibility`. Momentum: BiCGStab with Jacobi; its matrices are
-filled into a fixed sparsity pattern (`_MomentumPattern`). BLAS is held to one thread during a
-step (threadpoolctl, if installed).
+and reported as `StepReport.incompatibility`. Momentum: the three components form one
+block-diagonal system solved by Jacobi sweeps to BiCGStab's tolerance rule per component
+(diagonally dominant at small CFL and nu dt/h^2), falling back to Jacobi-preconditioned BiCGStab
+where the sweeps stall. Every linear map of a step is a CSR operator built once in __init__; the
+matrices have fixed sparsity patterns whose data are one sparse product of their weights
+(`_Pattern`), so a step calls no scipy constructor. BLAS is held to one thread during a step
+(threadpoolctl, if installed).
 
 Boundary conditions (`Boundaries`, one entry per box face; patch names of the project's blockMesh
 dict: left/right = x 0/L, bottom/top = y 0/H, front/back = z 0/W):
@@ -79,12 +85,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numba
 import numpy as np
+import pyamg
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-
-import numba
-import pyamg
 
 try:  # optional: BLAS level-1 calls on ~1e4-long vectors are far slower multi-threaded
     from threadpoolctl import ThreadpoolController
@@ -318,7 +323,9 @@ def _op1(kind: str, n: int, per: bool) -> sp.csr_matrix:
         elif kind == "center":
             m = sp.csr_matrix((np.full(2 * n, 0.5), (np.r_[i, i], np.r_[i, i + 1])), shape=(n, n + 1))
         else:  # dface: zero end rows
-            m = sp.csr_matrix((np.r_[-np.ones(n - 1), np.ones(n - 1)], (np.r_[j, j], np.r_[j - 1, j])), shape=(n + 1, n))
+            m = sp.csr_matrix(
+                (np.r_[-np.ones(n - 1), np.ones(n - 1)], (np.r_[j, j], np.r_[j - 1, j])), shape=(n + 1, n)
+            )
     m.sum_duplicates()
     return m
 
@@ -331,13 +338,6 @@ def _op3(d: int, kind: str, sizes: tuple[int, ...], per: bool) -> sp.csr_matrix:
 
 def _out_shape(sizes: tuple[int, ...], d: int, m: sp.spmatrix) -> tuple[int, ...]:
     return tuple(m.shape[0] if e == d else sizes[e] for e in range(3))
-
-
-def _end_masks(shape: tuple[int, ...], d: int) -> tuple[np.ndarray, np.ndarray]:
-    lo, hi = np.zeros(shape, bool), np.zeros(shape, bool)
-    lo[_take_end(lo, d, 0)] = True
-    hi[_take_end(hi, d, 1)] = True
-    return lo.ravel(), hi.ravel()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -581,7 +581,6 @@ class _PressureSolver:
         self.rebuild_iterations = rebuild_iterations
         self.H = None
         self.last_iterations = 10**9
-        self.base_iterations = 0  # of the first solve with a fresh hierarchy
 
     def _build(self, A: sp.csr_matrix) -> None:
         # pyamg's spectral-radius estimates draw from the global NumPy RNG: seed it for a
@@ -615,21 +614,19 @@ class _PressureSolver:
     def solve(self, pat: _Pattern, data: np.ndarray, b: np.ndarray, x: np.ndarray, rtol: float, atol: float,
               ) -> tuple[np.ndarray, int, bool]:  # fmt: skip
         rebuilt = False
-        if self.H is None or self.last_iterations > max(self.rebuild_iterations, 1.5 * self.base_iterations):
+        if self.H is None or self.last_iterations > self.rebuild_iterations:
             self._build(pat.scipy(data))
             rebuilt = True
         A0 = (pat.indptr, pat.indices, data)
         x = x.copy()
         it, info = _pcg(A0, self.H, b, x, rtol, atol, 1000, *self.work)
         self.last_iterations = it
-        if rebuilt:
-            self.base_iterations = it
         if info != 0:  # retry with a fresh hierarchy
             self._build(pat.scipy(data))
             rebuilt = True
             it2, info = _pcg(A0, self.H, b, x, rtol, atol, 2000, *self.work)
             it += it2
-            self.last_iterations = self.base_iterations = it2
+            self.last_iterations = it2
         return x, it, rebuilt
 
 
@@ -765,7 +762,7 @@ class FluidSolver:
         self._ppat = _Pattern(n, [(Dp / h, Dp, 0)], nU)
 
         # momentum: CV-face blocks
-        cv_shape, Dblocks, MF, MG = [], [], [], []
+        cv_shape, MF, MG = [], [], []
         for c in range(3):
             for d in range(3):
                 shp = _out_shape(F[c], d, _d1(F[c][d] if d != c else N[d], d == c, per[d]))
@@ -1008,6 +1005,8 @@ class FluidSolver:
             rA_f = rA_f[self._fix]
         K = eps_f**2 * rA_f * self._kfac  # eps_f^2 rA_f / Delta; 0 on wall/inlet faces
         pdata = self._ppat.data(K)
+        if self.singular:  # no Dirichlet p anywhere: reference cell 0 as OpenFOAM's setReference does
+            pdata[self._ppat.diag_slot[0]] *= 2.0
         rhs_bc = None if self._gpb is None else -(self._DpT @ (K * self._gpb)) / h
         cu = rA_f * eps_f * self._kfac
         odata = data.copy()
@@ -1028,18 +1027,11 @@ class FluidSolver:
                 mean = rhs_p.mean()
                 report.incompatibility = float(mean)
                 rhs_p -= mean
-            # initial guess: this corrector's pressure of the last steps, extrapolated (see _p_hist)
-            if j < len(hist):
-                if j == 0:
-                    p = 2.0 * hist[0][1] - hist[0][0] if hist[0][0] is not None else hist[0][1]
-                else:
-                    p = hist[j][1] + (new[j - 1] - hist[j - 1][1])
+            # initial guess: the first corrector's pressure of the last two steps, extrapolated;
+            # later correctors start from the previous corrector's pressure
+            if j == 0 and hist and hist[0][0] is not None:
+                p = 2.0 * hist[0][1] - hist[0][0]
             p, it, rebuilt = self._psolver.solve(self._ppat, pdata, rhs_p, p, self.p_rtol, self.p_atol)
-            if self.singular:
-                # the reference-cell system A p + a_00 p_0 e_0 = b (OpenFOAM's setReference: the
-                # diagonal of cell 0 doubled) has the solution p* - p*_0 of the consistent
-                # Neumann system A p* = b (b has zero mean), with the same residual
-                p -= p[0]
             new.append(p)
             report.pressure_iterations.append(it)
             report.amg_rebuilt |= rebuilt
