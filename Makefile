@@ -33,8 +33,11 @@ demo: setup
 			$$( [ -f $$case/manifest.json ] && echo --resume ); fi; \
 		$(VENV)/bin/collapse analyze $$case; done
 
+# Two sessions: tests that host libliggghts in-process (it links Debian's VTK 9.1) never share a
+# process with pyvista (PyPI's VTK 9.7).
 test: setup
-	$(VENV)/bin/python -m pytest -q
+	$(VENV)/bin/python -m pytest -q -m "not liggghts_library"
+	$(VENV)/bin/python -m pytest -q -m liggghts_library
 
 bench: setup
 	$(VENV)/bin/python benchmarks/bench_dump_reader.py

@@ -43,14 +43,15 @@ def measure(resolution: int, cfd_steps: int, root: Path) -> dict[str, float]:
     coupled, dry = root / f"IM-r{resolution}", root / f"IM-r{resolution}-dry"
     render_case(scene, coupled)
     render_case(scene.replace(name=f"{scene.name}-dry", fluid=None), dry)
-    subprocess.run(["liggghts", "-in", "in.liggghts_init"], cwd=coupled / "DEM", check=True, capture_output=True)
+    packing = subprocess.run(["liggghts", "-in", "in.liggghts_init"], cwd=coupled / "DEM", check=True,
+                             capture_output=True, text=True).stdout  # fmt: skip
     (dry / "DEM/post").mkdir(parents=True)
     shutil.copy(coupled / "DEM/post/packing.restart", dry / "DEM/post/packing.restart")
     collapse_run(coupled, "--engine", "builtin")
     collapse_run(dry)
     coupled_s = float(re.findall(r"wall (\S+) s", (coupled / "logs/coupler.log").read_text())[-1])
     dem_s = float(re.findall(r"Loop time of (\S+)", (dry / "logs/release.log").read_text())[-1])
-    grains = int(re.search(r"TRIMMED n_column=(\d+)", (coupled / "logs/packing.log").read_text()).group(1))
+    grains = int(re.search(r"TRIMMED n_column=(\d+)", packing).group(1))
     return {"resolution": resolution, "grains": grains, "cells": ctx["n_cells"], "coupled_s": coupled_s,
             "dem_s": dem_s, "ratio": coupled_s / dem_s}  # fmt: skip
 

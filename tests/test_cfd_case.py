@@ -268,7 +268,7 @@ def test_coupling_pairing_rules(case: tuple[Scene, Path, list[Path]]) -> None:
     # implForceDEM true <=> the DEM must use couple/cfd/force/implicit (facts 8.5)
     impl = value(cfd, file, f"{props}/implForceDEM") in {"true", "on", "yes"}
     assert impl == ctx["implicit_force"]
-    assert ctx["dem_force_fix"] == ("couple/cfd/force/implicit" if impl else "couple/cfd/force")
+    assert ctx["dem_force_fix"].split()[0] == ("couple/cfd/force/implicit" if impl else "couple/cfd/force")
     if not impl:  # a frozen drag force is only stable for T_c << tau_p (facts 8.12)
         assert ctx["coupling_to_response_time"] <= ctx["max_coupling_to_response_time"]
     # divided alphaMin: accepted range [0.01, 1] (facts 2.2) and below the voidfraction of a

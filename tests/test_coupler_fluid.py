@@ -15,7 +15,6 @@ Real pimpleFoam / blockMesh / postProcess / foamToVTK runs (Debian OpenFOAM v191
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +33,6 @@ from cfdem_collapse.coupler.fluid import (
 )
 from cfdem_collapse.solvers import run_foam
 
-pytestmark = pytest.mark.skipif(shutil.which("pimpleFoam") is None, reason="OpenFOAM (pimpleFoam) not installed")
 
 _HDR = "FoamFile\n{{\n    version 2.0;\n    format ascii;\n    class {cls};\n    object {obj};\n}}\n"
 

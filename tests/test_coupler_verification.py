@@ -23,6 +23,12 @@ from cfdem_collapse.coupler.fluid import Boundaries, FluidSolver
 from cfdem_collapse.coupler.models import BoxMesh
 from tests.liggghts_snippets import granular_box, hertz
 
+
+#: These tests host libliggghts in the test process. It links Debian's VTK 9.1, whose symbols clash
+#: with the PyPI VTK that pyvista loads (a segfault in whichever comes second), so they run in a
+#: pytest session of their own (see the Makefile's test target).
+pytestmark = pytest.mark.liggghts_library
+
 G = 9.81
 
 

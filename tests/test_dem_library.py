@@ -12,9 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cfdem_collapse.coupler.dem_library import Liggghts, LiggghtsError, check_script, find_library, screen_error
+from cfdem_collapse.coupler.dem_library import Liggghts, LiggghtsError, check_script, screen_error
 
-pytestmark = pytest.mark.skipif(not Path(find_library()).exists(), reason="libliggghts3 not installed")
+
+#: These tests host libliggghts in the test process. It links Debian's VTK 9.1, whose symbols clash
+#: with the PyPI VTK that pyvista loads (a segfault in whichever comes second), so they run in a
+#: pytest session of their own (see the Makefile's test target).
+pytestmark = pytest.mark.liggghts_library
+
 
 G = 9.81
 

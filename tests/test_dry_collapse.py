@@ -15,7 +15,6 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from cfdem_collapse import presets
 from cfdem_collapse.analysis import grains
 from cfdem_collapse.cli import app
 from cfdem_collapse.dumps import read_frames

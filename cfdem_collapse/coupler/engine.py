@@ -82,21 +82,24 @@ class Coupler:
     def exchange(self, x: np.ndarray, v: np.ndarray, radius: np.ndarray) -> CouplingState:
         """Steps 2-3: the coupling of the current particle state with the current fluid."""
         mesh = self.mesh
-        cells = models.divided(x, radius, mesh)
-        eps = models.voidfraction(cells, radius, mesh, self.alpha_min)
-        inside = cells.centre >= 0
-        centre = np.where(inside, cells.centre, 0)
+        # divided + voidfraction + cell sums as compiled passes over the (n, 29) marker cells;
+        # same sums in the same order as models.divided/voidfraction/cell_sum/cell_average
+        weight = 1.0 / len(models.DIVIDED_POINTS)
+        volume = 4.0 / 3.0 * math.pi * radius**3
+        cells, centre_cell = models.divided_cells(x, radius, mesh)
+        eps = models._deposit_volume(cells, volume, weight, mesh.n_cells, mesh.cell_volume, self.alpha_min)
+        inside = centre_cell >= 0
+        centre = np.where(inside, centre_cell, 0)
         u_cell = flat(self.fluid.u)
         uf = np.where(inside[:, None], u_cell[centre], 0.0)
         k = models.difelice_coefficient(2 * radius, eps[centre], uf - v, self.rho_f, self.nu)
         k = np.where(inside, k, 0.0)
-        volume = 4.0 / 3.0 * math.pi * radius**3
         grad_p, div_tau = flat(self.fluid.grad_p()), flat(self.fluid.div_tau())
         force = volume[:, None] * (-self.rho_f * grad_p[centre] + div_tau[centre])  # gradPForce + viscForce
         force[:, 1] += self.rho_f * volume * G  # Archimedes: -rho_f V g, with g = (0, -G, 0)
         force = np.where(inside[:, None], force, 0.0)
-        ksl = models.cell_sum(cells, k, mesh) / mesh.cell_volume
-        us_k = models.cell_average(cells, v, k, mesh)
+        ksum, us_k = models._deposit_weighted(cells, k, np.ascontiguousarray(v, dtype=float), weight, mesh.n_cells)
+        ksl = ksum / mesh.cell_volume
         return CouplingState(eps, ksl, us_k, k, uf, force)
 
     def advance(self, dem: Liggghts, n_dem_steps: int) -> CouplingState:

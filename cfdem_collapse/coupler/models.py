@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 #: Sub-sphere radii of the `divided` model, as fractions of R: the centre plus two
@@ -76,6 +77,87 @@ class ParticleCells:
     centre: np.ndarray  # (n,) centre cell of each particle (-1: outside the mesh)
 
 
+@numba.njit(cache=True, error_model="numpy")
+def _divided_cells(x, radius, pts, nx, ny, nz, h, cells):
+    """cells[i, j] = flat cell of marker point j of particle i (points outside lumped into the
+    centre cell; a particle whose centre is outside has all -1). Returns the centre cells."""
+    n, m = cells.shape
+    centre = np.empty(n, np.int64)
+    for i in range(n):
+        r = radius[i]
+        for j in range(m):
+            ix = np.int64(math.floor((x[i, 0] + r * pts[j, 0]) / h))
+            iy = np.int64(math.floor((x[i, 1] + r * pts[j, 1]) / h))
+            iz = np.int64(math.floor((x[i, 2] + r * pts[j, 2]) / h))
+            if iz < 0 or iz >= nz:
+                iz = iz % nz  # periodic z (Python/np.mod semantics: 0 <= iz < nz)
+            if ix >= 0 and ix < nx and iy >= 0 and iy < ny:
+                c = ix + nx * (iy + ny * iz)
+            else:
+                c = -1
+            if j == 0:
+                centre[i] = c
+                if c < 0:
+                    for jj in range(m):
+                        cells[i, jj] = -1
+                    break
+            elif c < 0:
+                c = centre[i]
+            cells[i, j] = c
+    return centre
+
+
+@numba.njit(cache=True)
+def _deposit_volume(cells, volume, weight, n_cells, cell_volume, alpha_min):
+    """eps = max(1 - sum_i w V_i / V_c, alpha_min), summed in the order of `voidfraction`."""
+    n, m = cells.shape
+    solid = np.zeros(n_cells)
+    for i in range(n):
+        if cells[i, 0] < 0:
+            continue
+        vw = volume[i] * weight
+        for j in range(m):
+            solid[cells[i, j]] += vw
+    eps = np.empty(n_cells)
+    for c in range(n_cells):
+        eps[c] = max(1.0 - solid[c] / cell_volume, alpha_min)
+    return eps
+
+
+@numba.njit(cache=True)
+def _deposit_weighted(cells, weights, values, weight, n_cells):
+    """(sum_i w_ic weights_i, sum_i w_ic weights_i values_i / that sum) per cell, in the order of
+    `cell_sum` / `cell_average` (the average is 0 in empty cells)."""
+    n, m = cells.shape
+    nv = values.shape[1]
+    total = np.zeros(n_cells)
+    out = np.zeros((n_cells, nv))
+    for i in range(n):
+        if cells[i, 0] < 0:
+            continue
+        w = weight * weights[i]
+        for j in range(m):
+            c = cells[i, j]
+            total[c] += w
+            for k in range(nv):
+                out[c, k] += w * values[i, k]
+    for c in range(n_cells):
+        if total[c] > 0:
+            for k in range(nv):
+                out[c, k] /= total[c]
+    return total, out
+
+
+def divided_cells(x: np.ndarray, radius: np.ndarray, mesh: BoxMesh) -> tuple[np.ndarray, np.ndarray]:
+    """(cells (n, 29), centre (n,)) of the `divided` model: the flat cell of each marker point
+    (outside points lumped into the centre cell; all -1 for a particle whose centre is outside)."""
+    x = np.ascontiguousarray(x, dtype=float)
+    radius = np.ascontiguousarray(radius, dtype=float)
+    cells = np.empty((len(radius), len(DIVIDED_POINTS)), np.int64)
+    centre = _divided_cells(x, radius, DIVIDED_POINTS, mesh.nx, mesh.ny, mesh.nz, float(mesh.h), cells)
+    return cells, centre
+
+
 def divided(x: np.ndarray, radius: np.ndarray, mesh: BoxMesh) -> ParticleCells:
     """The `divided` voidfraction model (facts 4.1): 29 equal-volume marker points per sphere.
 
@@ -84,10 +166,7 @@ def divided(x: np.ndarray, radius: np.ndarray, mesh: BoxMesh) -> ParticleCells:
     centre is outside the mesh carries nothing (facts 4.1, 4.3).
     """
     n = len(radius)
-    points = x[:, None, :] + radius[:, None, None] * DIVIDED_POINTS[None, :, :]
-    cells = mesh.cell_of(points.reshape(-1, 3)).reshape(n, len(DIVIDED_POINTS))
-    centre = cells[:, 0]
-    cells = np.where(cells < 0, centre[:, None], cells)
+    cells, centre = divided_cells(x, radius, mesh)
     keep = centre >= 0
     particle = np.repeat(np.arange(n), len(DIVIDED_POINTS)).reshape(n, -1)[keep].ravel()
     weight = np.full(particle.shape, 1.0 / len(DIVIDED_POINTS))
