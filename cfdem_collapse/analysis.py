@@ -1,7 +1,8 @@
 """From particle frames to the quantities of J19 sections 4.1-4.4.
 
 - flow-depth profile h(x): local solid fraction on a grid of virtual cells
-  (d_p x d_p x W), a cell is granular where it exceeds a threshold (J19 4.1);
+  (d_p/2 x d_p x W, averaged over 3 d_p in x), a cell is granular where it
+  exceeds a threshold (J19 4.1);
 - front position x_f: where the profile, scanned from the wall x = 0, first
   touches the bottom; particles beyond that gap (detached) are excluded (4.3);
 - top height y_t: top of the granular column next to the wall x = 0 (4.3);
@@ -28,15 +29,17 @@ from cfdem_collapse.scene import Scene
 GRAIN_TYPE = 1
 #: Solid fraction above which a virtual cell counts as granular (J19 4.1 gives
 #: no number; 0.25 is below the flowing layer's ~0.4-0.5 and well above one
-#: isolated grain in a cell, 0.05).
+#: isolated grain in an averaging window, 0.035).
 SOLID_FRACTION_THRESHOLD = 0.25
-#: Virtual cell edge (x and y) in particle diameters, and the number of cells
-#: in x over which the solid fraction is averaged.
-PROFILE_CELL = 1.0
-PROFILE_WINDOW = 3
-#: Columns without grains that the front may bridge (a gap of one cell is a
-#: hole in a thin tip, not a detachment).
-FRONT_GAP = 1
+#: Virtual cells: DX x DY (in particle diameters) x the full width W; the solid
+#: fraction is averaged over PROFILE_WINDOW neighbouring columns (3 d_p in x).
+#: Half-diameter columns let the front move in half-grain steps.
+PROFILE_DX = 0.5
+PROFILE_DY = 1.0
+PROFILE_WINDOW = 6
+#: Columns without grains that the front may bridge (a gap of one grain
+#: diameter is a hole in a thin tip, not a detachment).
+FRONT_GAP = 2
 
 SERIES_COLUMNS = ["t", "x_f", "y_t", "Ekx_p", "Eky_p", "E0", "n_p"]
 
@@ -75,7 +78,7 @@ def potential_energy(frame: Frame, rho_p: float, y_base: float, g: float = G) ->
 def profile(frame: Frame, scene: Scene) -> Profile:
     """Flow-depth profile, front position and top height of one frame of grains.
 
-    Solid volume is binned by particle centre on d_p x d_p cells over the full
+    Solid volume is binned by particle centre on DX x DY cells over the full
     width W, and averaged over PROFILE_WINDOW neighbouring columns in x (a
     virtual cell of 3 d_p x d_p x W holds ~17 grains at rest, enough for a
     stable threshold). h(x) is the top of the dense cells connected to the
@@ -85,19 +88,19 @@ def profile(frame: Frame, scene: Scene) -> Profile:
     d = scene.d_p
     length, height, width = scene.size
     y_base = scene.particles.d_b * d
-    cell = PROFILE_CELL * d
-    nx = math.ceil(length / cell)
-    ny = math.ceil((height - y_base) / cell)
+    dx, dy = PROFILE_DX * d, PROFILE_DY * d
+    nx = math.ceil(length / dx)
+    ny = math.ceil((height - y_base) / dy)
     x, y, r = frame["x"], frame["y"] - y_base, frame["radius"]
-    ix = np.clip((x / cell).astype(int), 0, nx - 1)
-    iy = np.clip((y / cell).astype(int), 0, ny - 1)
+    ix = np.clip((x / dx).astype(int), 0, nx - 1)
+    iy = np.clip((y / dy).astype(int), 0, ny - 1)
     solid = np.zeros((nx, ny))
     np.add.at(solid, (ix, iy), 4.0 / 3.0 * math.pi * r**3)
     kernel = np.ones(PROFILE_WINDOW) / PROFILE_WINDOW
     smoothed = np.apply_along_axis(np.convolve, 0, solid, kernel, mode="same")
-    dense = smoothed / (cell * cell * width) >= SOLID_FRACTION_THRESHOLD
+    dense = smoothed / (dx * dy * width) >= SOLID_FRACTION_THRESHOLD
     n_dense = np.cumprod(dense, axis=1).sum(axis=1)  # dense cells connected to the bottom
-    h = n_dense * cell
+    h = n_dense * dy
     # Front: the run of touching columns from the wall, bridging gaps of FRONT_GAP columns.
     touching = np.flatnonzero(n_dense > 0)
     run = 0
@@ -107,9 +110,9 @@ def profile(frame: Frame, scene: Scene) -> Profile:
         run = i + 1
     in_run = (ix < run) & (iy < np.maximum(n_dense[ix], 1))
     front = float(np.max(x[in_run] + r[in_run])) if in_run.any() else 0.0
-    at_wall = in_run & (ix == 0)
+    at_wall = in_run & (x < d)  # the first grain diameter off the wall
     top = float(np.max(y[at_wall] + r[at_wall])) if at_wall.any() else 0.0
-    return Profile(np.arange(nx) * cell, h, front, top)
+    return Profile(np.arange(nx) * dx, h, front, top)
 
 
 def series(frames: Iterable[Frame], scene: Scene) -> tuple[pd.DataFrame, pd.DataFrame]:

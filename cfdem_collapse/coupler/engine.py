@@ -44,6 +44,10 @@ from cfdem_collapse.scaling import G
 from cfdem_collapse.scene import Scene
 
 RESUME_ENV = "CFDEM_COLLAPSE_RESUME"
+#: Pressure-CG iterations above which the AMG hierarchy is rebuilt. In a collapse the first
+#: hierarchy keeps CG at ~17 iterations per step for the whole run (measured on IM at h_i = 10 d_p
+#: with thresholds 12, 20, 30 and never), so the solver's default of 12 only rebuilds in vain.
+AMG_REBUILD_ITERATIONS = 30
 CHECKPOINT = "../DEM/post/restart/liggghts.restartCFDEM"
 
 
@@ -140,7 +144,7 @@ def run(case: Path) -> None:
     ctx = cfd_context(scene)
     mesh = BoxMesh(ctx["nx"], ctx["ny"], ctx["nz"], ctx["cell_size"])
     fluid = FluidSolver((mesh.nx, mesh.ny, mesh.nz), mesh.h, ctx["nu"], ctx["rho_f"], ctx["dt"],
-                        Boundaries.scene_box(), ddt_alpha=False)  # fmt: skip
+                        Boundaries.scene_box(), ddt_alpha=False, amg_rebuild_iterations=AMG_REBUILD_ITERATIONS)  # fmt: skip
     coupler = Coupler(fluid, mesh, ctx["rho_f"], ctx["nu"], ctx["alpha_min"])
     start = 0
     if os.environ.get(RESUME_ENV) == "1":
