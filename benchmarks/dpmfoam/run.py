@@ -148,6 +148,21 @@ def main(argv: list[str] | None = None) -> None:
         )
         print(f"same simulated time in our DEM steps ({scene.dt:.4g} s): {our_steps:.0f}, "
               f"i.e. {our_steps / wall:.1f} of our DEM steps per wall second")  # fmt: skip
+        ours = run_builtin(scene, case, root / "builtin", log.end_time)
+        print(f"built-in coupler, same grains and simulated time: {ours:.2f} s wall; DPMFoam / built-in = "
+              f"{wall / ours:.2f}")  # fmt: skip
+
+
+def run_builtin(scene, case: Path, out: Path, end_time: float) -> float:
+    """Wall time of our coupler's loop (its log's clock) on the same packing for end_time."""
+    if out.exists():
+        shutil.rmtree(out)
+    render_case(scene.replace(numerics={"end_time": end_time}), out)
+    (out / "DEM/post").mkdir(parents=True)
+    shutil.copy(case / "DEM/post/packing.restart", out / "DEM/post/packing.restart")
+    collapse = str(Path(sys.executable).with_name("collapse"))
+    subprocess.run([collapse, "run", str(out), "--engine", "builtin"], check=True, capture_output=True)
+    return float(re.findall(r"wall (\S+) s", (out / "logs/coupler.log").read_text())[-1])
 
 
 if __name__ == "__main__":
