@@ -924,14 +924,7 @@ class FluidSolver:
         with _single_thread_blas():
             return self._step(alpha, alpha_old, ksl, us, f_expl)
 
-    def _step(
-        self,
-        alpha: np.ndarray | None = None,
-        alpha_old: np.ndarray | None = None,
-        ksl: np.ndarray | None = None,
-        us: np.ndarray | None = None,
-        f_expl: np.ndarray | None = None,
-    ) -> StepReport:
+    def _step(self, alpha, alpha_old, ksl, us, f_expl) -> StepReport:  # noqa: ANN001 (typed in step)
         t0 = time.perf_counter()
         N, h, dt, rho = self.N, self.h, self.dt, self.rho
         alpha = np.ones(N) if alpha is None else np.asarray(alpha, float).reshape(N)
