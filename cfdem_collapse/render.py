@@ -57,10 +57,8 @@ def dem_context(scene: Scene) -> dict[str, Any]:
     settle_time = SETTLE_FALL_TIMES * t_free_fall(fill_height, p.rho_p, 0.0)
     n_steps = scene.n_steps
     context = {
-        "seed": scene.numerics.seed,
         "seeds": _primes_above(10000 + 97 * scene.numerics.seed % 900000, len(classes) + 2),
         "d_p": p.d_p,
-        "sigma_d": p.sigma_d,
         "rho_p": p.rho_p,
         "youngs_modulus": p.youngs_modulus,
         "poisson_ratio": p.poisson_ratio,
