@@ -91,7 +91,7 @@ class Coupler:
         weight = 1.0 / len(models.DIVIDED_POINTS)
         volume = 4.0 / 3.0 * math.pi * radius**3
         cells, centre_cell = models.divided_cells(x, radius, mesh)
-        eps = models._deposit_volume(cells, volume, weight, mesh.n_cells, mesh.cell_volume, self.alpha_min)
+        eps = models.deposit_volume(cells, volume, weight, mesh.n_cells, mesh.cell_volume, self.alpha_min)
         inside = centre_cell >= 0
         centre = np.where(inside, centre_cell, 0)
         u_cell = flat(self.fluid.u)
@@ -102,7 +102,7 @@ class Coupler:
         force = volume[:, None] * (-self.rho_f * grad_p[centre] + div_tau[centre])  # gradPForce + viscForce
         force[:, 1] += self.rho_f * volume * G  # Archimedes: -rho_f V g, with g = (0, -G, 0)
         force = np.where(inside[:, None], force, 0.0)
-        ksum, us_k = models._deposit_weighted(cells, k, np.ascontiguousarray(v, dtype=float), weight, mesh.n_cells)
+        ksum, us_k = models.deposit_weighted(cells, k, np.ascontiguousarray(v, dtype=float), weight, mesh.n_cells)
         ksl = ksum / mesh.cell_volume
         return CouplingState(eps, ksl, us_k, k, uf, force)
 

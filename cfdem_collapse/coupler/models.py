@@ -108,7 +108,7 @@ def _divided_cells(x, radius, pts, nx, ny, nz, h, cells):
 
 
 @numba.njit(cache=True)
-def _deposit_volume(cells, volume, weight, n_cells, cell_volume, alpha_min):
+def deposit_volume(cells, volume, weight, n_cells, cell_volume, alpha_min):
     """eps = max(1 - sum_i w V_i / V_c, alpha_min), summed in the order of `voidfraction`."""
     n, m = cells.shape
     solid = np.zeros(n_cells)
@@ -125,7 +125,7 @@ def _deposit_volume(cells, volume, weight, n_cells, cell_volume, alpha_min):
 
 
 @numba.njit(cache=True)
-def _deposit_weighted(cells, weights, values, weight, n_cells):
+def deposit_weighted(cells, weights, values, weight, n_cells):
     """(sum_i w_ic weights_i, sum_i w_ic weights_i values_i / that sum) per cell, in the order of
     `cell_sum` / `cell_average` (the average is 0 in empty cells)."""
     n, m = cells.shape
