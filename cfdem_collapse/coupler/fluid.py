@@ -427,6 +427,14 @@ def _gs(indptr, indices, data, x, b, forward):
 
 
 @numba.njit(cache=True)
+def _level_matrix(A0, Ap, Ai, Ax, Apo, Aio, lev):
+    """CSR arrays of level lev: the current finest matrix, or a stored coarse one."""
+    if lev == 0:
+        return A0
+    return Ap[Apo[lev - 1] : Apo[lev]], Ai[Aio[lev - 1] : Aio[lev]], Ax[Aio[lev - 1] : Aio[lev]]
+
+
+@numba.njit(cache=True)
 def _vcycle(A0, H, b, x, xs, bs, rs):
     """One symmetric V-cycle (forward Gauss-Seidel down, backward up, dense coarsest solve).
 
@@ -437,11 +445,7 @@ def _vcycle(A0, H, b, x, xs, bs, rs):
     bs[:n0] = b
     for lev in range(nlev - 1):
         lo, hi = vo[lev], vo[lev + 1]
-        if lev == 0:
-            ip, ii, ix = A0
-        else:
-            ip = Ap[Apo[lev - 1] : Apo[lev]]
-            ii, ix = Ai[Aio[lev - 1] : Aio[lev]], Ax[Aio[lev - 1] : Aio[lev]]
+        ip, ii, ix = _level_matrix(A0, Ap, Ai, Ax, Apo, Aio, lev)
         xl, bl, rl = xs[lo:hi], bs[lo:hi], rs[lo:hi]
         xl[:] = 0.0
         _gs(ip, ii, ix, xl, bl, True)
@@ -459,11 +463,7 @@ def _vcycle(A0, H, b, x, xs, bs, rs):
         xs[lo + i] = s
     for lev in range(nlev - 2, -1, -1):
         lo, hi = vo[lev], vo[lev + 1]
-        if lev == 0:
-            ip, ii, ix = A0
-        else:
-            ip = Ap[Apo[lev - 1] : Apo[lev]]
-            ii, ix = Ai[Aio[lev - 1] : Aio[lev]], Ax[Aio[lev - 1] : Aio[lev]]
+        ip, ii, ix = _level_matrix(A0, Ap, Ai, Ax, Apo, Aio, lev)
         xl, rl = xs[lo:hi], rs[lo:hi]
         _spmv(Pp[Ppo[lev] : Ppo[lev + 1]], Pi[Pio[lev] : Pio[lev + 1]], Px[Pio[lev] : Pio[lev + 1]],
               xs[hi : vo[lev + 2]], rl)  # fmt: skip
