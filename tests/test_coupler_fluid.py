@@ -331,6 +331,25 @@ def _ergun_ksl(eps: np.ndarray, d: float, mu: float, rho: float, u_sup: float) -
     return np.where(eps < 1.0, k, 0.0)
 
 
+#: The packed-band inflow cases: cells of 4 mm, water-like fluid, d = 1 mm grains at eps = 0.4.
+BAND_H, BAND_NU, BAND_RHO, BAND_DT, BAND_D, BAND_U = 0.004, 1e-6, 1000.0, 2e-3, 1e-3, 2e-3
+#: Ergun's pressure gradient (Pa/m) through that band at the superficial velocity BAND_U.
+BAND_ERGUN_GRADIENT = (150 * BAND_NU * BAND_RHO * 0.6**2 * BAND_U / (0.4**3 * BAND_D**2)
+                       + 1.75 * BAND_RHO * 0.6 * BAND_U**2 / (0.4**3 * BAND_D))  # fmt: skip
+
+
+def _packed_band(shape: tuple[int, int, int], j0: int, j1: int, n_steps: int, periodic_x: bool):
+    """A band of cells j0..j1-1 at eps = 0.4 (Ergun Ksl) under the inflow BAND_U, run n_steps."""
+    solver = FluidSolver(shape, BAND_H, BAND_NU, BAND_RHO, BAND_DT, Boundaries.bed_inflow(BAND_U, periodic_x=periodic_x))
+    alpha = np.ones(shape)
+    alpha[:, j0:j1] = 0.4
+    ksl = _ergun_ksl(alpha, BAND_D, BAND_NU * BAND_RHO, BAND_RHO, BAND_U)
+    for _ in range(n_steps):
+        rep = solver.step(alpha, alpha, ksl)
+    assert rep.continuity_error < 1e-10
+    return solver, alpha, ksl
+
+
 def test_packed_band_pressure_drop_is_momentum_balance() -> None:
     """Superficial inflow through a band alpha = 0.4 with an Ergun Ksl: eps dp/dy = -Ksl U/rho.
 
@@ -339,21 +358,14 @@ def test_packed_band_pressure_drop_is_momentum_balance() -> None:
     over the whole band (the integral of Ksl u_sup / (rho alpha^2) on the solver's faces), and
     against Ergun over the band thickness (linear face interpolation smears the two band edges).
     """
-    shape, h, nu, rho, dt = (4, 60, 1), 0.004, 1e-6, 1000.0, 2e-3
-    mu, d, u_sup = nu * rho, 1e-3, 2e-3
+    h, rho, u_sup = BAND_H, BAND_RHO, BAND_U
     j0, j1 = 20, 40  # band cells j0 .. j1-1
-    solver = FluidSolver(shape, h, nu, rho, dt, Boundaries.bed_inflow(u_sup, periodic_x=True))
-    alpha = np.ones(shape)
-    alpha[:, j0:j1] = 0.4
-    ksl = _ergun_ksl(alpha, d, mu, rho, u_sup)
-    for _ in range(40):
-        rep = solver.step(alpha, alpha, ksl)
-    assert rep.continuity_error < 1e-10
+    solver, alpha, ksl = _packed_band((4, 60, 1), j0, j1, 40, periodic_x=True)
     q = solver.face_alpha(alpha, 1) * solver.uf[1]  # superficial velocity on the y-faces
     assert np.allclose(q, u_sup, rtol=1e-9)  # mass conserved through the band
     assert np.allclose(solver.uf[1][:, j0 + 1 : j1], u_sup / 0.4, rtol=1e-9)  # interstitial in the band
     p = solver.p[0, :, 0] * rho  # Pa
-    ergun_grad = 150 * mu * 0.6**2 * u_sup / (0.4**3 * d**2) + 1.75 * rho * 0.6 * u_sup**2 / (0.4**3 * d)
+    ergun_grad = BAND_ERGUN_GRADIENT
     inner = -np.diff(p[j0 + 2 : j1 - 2]) / h
     assert np.allclose(inner, ergun_grad, rtol=1e-6)
     # whole band: integral of Ksl u_sup/alpha^2 with the solver's face interpolation
@@ -371,20 +383,13 @@ def test_packed_band_pressure_drop_is_momentum_balance() -> None:
 
 def test_packed_band_with_walls_scene_like() -> None:
     """Same inflow between walls x = 0, L: the band still carries the Ergun drop (walls add little)."""
-    shape, h, nu, rho, dt = (10, 40, 2), 0.004, 1e-6, 1000.0, 2e-3
-    mu, d, u_sup = nu * rho, 1e-3, 2e-3
+    h, rho, u_sup = BAND_H, BAND_RHO, BAND_U
     j0, j1 = 10, 30
-    solver = FluidSolver(shape, h, nu, rho, dt, Boundaries.bed_inflow(u_sup))
-    alpha = np.ones(shape)
-    alpha[:, j0:j1] = 0.4
-    ksl = _ergun_ksl(alpha, d, mu, rho, u_sup)
-    for _ in range(60):
-        rep = solver.step(alpha, alpha, ksl)
-    assert rep.continuity_error < 1e-10
+    solver, alpha, ksl = _packed_band((10, 40, 2), j0, j1, 60, periodic_x=False)
     flux = (solver.face_alpha(alpha, 1) * solver.uf[1]).mean(axis=(0, 2))
     assert np.allclose(flux, u_sup, rtol=1e-9)  # mass: mean superficial velocity through every y-face row
     p = solver.p.mean(axis=(0, 2)) * rho
-    ergun_grad = 150 * mu * 0.6**2 * u_sup / (0.4**3 * d**2) + 1.75 * rho * 0.6 * u_sup**2 / (0.4**3 * d)
+    ergun_grad = BAND_ERGUN_GRADIENT
     assert -(p[j1 - 3] - p[j0 + 2]) / ((j1 - j0 - 5) * h) == pytest.approx(ergun_grad, rel=0.02)
 
 
