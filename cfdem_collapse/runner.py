@@ -155,12 +155,16 @@ def _mpi_launcher(n_procs: int) -> list[str]:
 _LIGGGHTS_HINT = "apt-get install liggghts libliggghts3 (or `make setup`)"
 
 
+def _liggghts_argv(n_procs: int, script: str) -> list[str]:
+    """LIGGGHTS on `script`, line-buffered so progress streams and a fatal error reaches the log."""
+    return [*_mpi_launcher(n_procs), "stdbuf", "-oL", _which("liggghts", _LIGGGHTS_HINT), "-in", script]
+
+
 def _packing(case: Path, scene: Scene, n_procs: int) -> list[Command]:
     """The packing run (pour, settle, trim), unless its restart file exists."""
     if (case / PACKING).exists():
         return []
-    # Line-buffered, so progress streams and a fatal LIGGGHTS error reaches the log.
-    argv = [*_mpi_launcher(n_procs), "stdbuf", "-oL", _which("liggghts", _LIGGGHTS_HINT), "-in", "in.liggghts_init"]
+    argv = _liggghts_argv(n_procs, "in.liggghts_init")
     context = dem_context(scene)
     end = (context["n_settle_steps"] + context["n_relax_steps"]) * scene.dt
     return [Command("packing", argv, case / "DEM", end, liggghts_progress(scene.dt))]
@@ -178,7 +182,7 @@ def liggghts_commands(case: Path, scene: Scene, n_procs: int, resume: bool) -> l
     """DEM-only sequence: packing (unless done), then the release run."""
     commands = _packing(case, scene, n_procs)
     dem = case / "DEM"
-    run = [*_mpi_launcher(n_procs), "stdbuf", "-oL", _which("liggghts", _LIGGGHTS_HINT), "-in", "in.liggghts_run"]
+    run = _liggghts_argv(n_procs, "in.liggghts_run")
     if resume:
         restart = latest_restart(case)
         if restart is None:
