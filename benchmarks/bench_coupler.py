@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cfdem_collapse import presets
-from cfdem_collapse.cfd_case import cfd_context
-from cfdem_collapse.render import render_case
+from cfdem_collapse.case.cfd import cfd_context
+from cfdem_collapse.case.render import render_case
+from cfdem_collapse.scene import presets
 
 COLLAPSE = str(Path(sys.executable).with_name("collapse"))
 
@@ -43,8 +43,9 @@ def measure(resolution: int, cfd_steps: int, root: Path) -> dict[str, float]:
     coupled, dry = root / f"IM-r{resolution}", root / f"IM-r{resolution}-dry"
     render_case(scene, coupled)
     render_case(scene.replace(name=f"{scene.name}-dry", fluid=None), dry)
-    packing = subprocess.run(["liggghts", "-in", "in.liggghts_init"], cwd=coupled / "DEM", check=True,
-                             capture_output=True, text=True).stdout  # fmt: skip
+    packing = subprocess.run(
+        ["liggghts", "-in", "in.liggghts_init"], cwd=coupled / "DEM", check=True, capture_output=True, text=True
+    ).stdout
     (dry / "DEM/post").mkdir(parents=True)
     shutil.copy(coupled / "DEM/post/packing.restart", dry / "DEM/post/packing.restart")
     collapse_run(coupled, "--engine", "builtin")
@@ -52,8 +53,14 @@ def measure(resolution: int, cfd_steps: int, root: Path) -> dict[str, float]:
     coupled_s = float(re.findall(r"wall (\S+) s", (coupled / "logs/coupler.log").read_text())[-1])
     dem_s = float(re.findall(r"Loop time of (\S+)", (dry / "logs/release.log").read_text())[-1])
     grains = int(re.search(r"TRIMMED n_column=(\d+)", packing).group(1))
-    return {"resolution": resolution, "grains": grains, "cells": ctx["n_cells"], "coupled_s": coupled_s,
-            "dem_s": dem_s, "ratio": coupled_s / dem_s}  # fmt: skip
+    return {
+        "resolution": resolution,
+        "grains": grains,
+        "cells": ctx["n_cells"],
+        "coupled_s": coupled_s,
+        "dem_s": dem_s,
+        "ratio": coupled_s / dem_s,
+    }
 
 
 def main() -> None:
@@ -64,8 +71,10 @@ def main() -> None:
     print(f"{cfd_steps} CFD steps = {10 * cfd_steps} DEM steps per run")
     print(f"{'h_i/d_p':>8} {'grains':>7} {'cells':>6} {'coupled s':>10} {'DEM s':>8} {'ratio':>6}")
     for r in rows:
-        print(f"{r['resolution']:8d} {r['grains']:7d} {r['cells']:6d} {r['coupled_s']:10.2f} {r['dem_s']:8.2f} "
-              f"{r['ratio']:6.2f}")  # fmt: skip
+        print(
+            f"{r['resolution']:8d} {r['grains']:7d} {r['cells']:6d} {r['coupled_s']:10.2f} {r['dem_s']:8.2f} "
+            f"{r['ratio']:6.2f}"
+        )
     grains = np.array([r["grains"] for r in rows], float)
     slope = np.polyfit(np.log(grains), np.log([r["coupled_s"] for r in rows]), 1)[0]
     print(f"coupled cost ~ N_grains^{slope:.2f}")

@@ -1,4 +1,4 @@
-"""Dump-reading speed: cfdem_collapse.dumps.read_frames vs pandas.read_csv on the same bytes.
+"""Dump-reading speed: cfdem_collapse.output.dumps.read_frames vs pandas.read_csv on the same bytes.
 
 Writes a LIGGGHTS-format text dump (n_frames x n_atoms, the columns of our
 release run) to a temporary folder, then times
@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from cfdem_collapse.dumps import read_frames
+from cfdem_collapse.output.dumps import read_frames
 
 COLUMNS = "id type x y z vx vy vz radius mass".split()
 

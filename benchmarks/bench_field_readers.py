@@ -1,4 +1,4 @@
-"""Field-reading speed: foamlib (what cfdem_collapse.fluid uses) vs PyFoam on the same OpenFOAM field file.
+"""Field-reading speed: foamlib (what cfdem_collapse.output.foam_fields uses) vs PyFoam on the same OpenFOAM field file.
 
 Renders a preset case (default: the paper's resolution, h_i = 30 d_p, a
 75 x 40 x 5 = 15 000-cell box), meshes it with blockMesh and lets OpenFOAM
@@ -34,10 +34,10 @@ from pathlib import Path
 import numpy as np
 from foamlib import FoamFieldFile
 
-from cfdem_collapse.cfd_case import cell_counts
-from cfdem_collapse.presets import PAPER_RESOLUTION, preset
-from cfdem_collapse.render import render_case
-from cfdem_collapse.solvers import run_foam
+from cfdem_collapse.case.cfd import cell_counts
+from cfdem_collapse.case.render import render_case
+from cfdem_collapse.run.solver_env import run_foam
+from cfdem_collapse.scene.presets import PAPER_RESOLUTION, preset
 
 
 def foam(args: list[str], case: Path) -> None:

@@ -98,8 +98,10 @@ def main() -> None:
             du = max(np.abs(a.uf[c] - b.uf[c]).max() for c in range(3))
             umax = max(np.abs(b.uf[c]).max() for c in range(3))
             dp = np.abs(a.p - b.p).max()
-            print(f"    after {args.steps} steps: max|dU| {du:.2e} (max|U| {umax:.2e}), "
-                  f"max|dp| {dp:.2e} (max|p| {np.abs(b.p).max():.2e})")  # fmt: skip
+            print(
+                f"    after {args.steps} steps: max|dU| {du:.2e} (max|U| {umax:.2e}), "
+                f"max|dp| {dp:.2e} (max|p| {np.abs(b.p).max():.2e})"
+            )
 
 
 if __name__ == "__main__":

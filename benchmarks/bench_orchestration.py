@@ -18,8 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from cfdem_collapse import presets
-from cfdem_collapse.render import render_case
+from cfdem_collapse.case.render import render_case
+from cfdem_collapse.scene import presets
 
 COLLAPSE = Path(sys.executable).with_name("collapse")
 
@@ -44,8 +44,10 @@ def main() -> None:
             shutil.copytree(template, b)
             bare.append(timed(["liggghts", "-in", "in.liggghts_run"], a / "DEM", Path(tmp) / f"bare{i}.log"))
             wrapped.append(timed([str(COLLAPSE), "run", str(b)], Path(tmp), Path(tmp) / f"wrapped{i}.log"))
-    print(f"release run, {scene.n_steps} DEM steps: bare liggghts {min(bare):.2f} s, "
-          f"collapse run {min(wrapped):.2f} s, ratio {min(wrapped) / min(bare):.3f}")  # fmt: skip
+    print(
+        f"release run, {scene.n_steps} DEM steps: bare liggghts {min(bare):.2f} s, "
+        f"collapse run {min(wrapped):.2f} s, ratio {min(wrapped) / min(bare):.3f}"
+    )
 
 
 if __name__ == "__main__":

@@ -1,13 +1,13 @@
 """cfdem_collapse: immersed granular column collapses with LIGGGHTS, OpenFOAM and CFDEMcoupling.
 
 Following Jing, Yang, Kwok & Sobral (2019), Powder Technology 345, 532-543.
-The public surface is re-exported here; see the modules for the physics.
+The stages, one subpackage each: scene -> case -> run (coupler: the built-in
+CFD-DEM engine) -> output -> analysis; study runs many cases. The public
+surface is re-exported here.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
-from cfdem_collapse.scaling import Regime  # noqa: E402
-from cfdem_collapse.scene import Scene, SceneError  # noqa: E402
-from cfdem_collapse.presets import preset  # noqa: E402
+from cfdem_collapse.scene import Regime, Scene, SceneError, preset  # noqa: E402
 
 __all__ = ["Regime", "Scene", "SceneError", "preset", "__version__"]

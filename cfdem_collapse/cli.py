@@ -4,27 +4,25 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.console import Console
 from rich.table import Table
 
-from cfdem_collapse import presets, summary
-from cfdem_collapse.render import render_case
-from cfdem_collapse.runner import RunError, choose_engine, engine_commands, load_case, run_case
-from cfdem_collapse.scene import Fluid, Particles, Scene, SceneError
+from cfdem_collapse.case.render import render_case
+from cfdem_collapse.run.runner import RunError, choose_engine, engine_commands, load_case, run_case
+from cfdem_collapse.scene import presets, summary
+from cfdem_collapse.scene.definition import Fluid, Particles, Scene, SceneError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
 out = Console(width=140)
 err = Console(stderr=True, soft_wrap=True)
 
-Regime_ = Annotated[Optional[str], typer.Option("--regime", help="free-fall | inertial | viscous")]
-Size_ = Annotated[Optional[str], typer.Option("--size", help="L | M | S (d_p = 5, 1, 0.2 mm)")]
-Resolution_ = Annotated[
-    int, typer.Option("--resolution", help=f"h_i / d_p ({presets.PAPER_RESOLUTION} = the paper's)")
-]
-SceneFile_ = Annotated[Optional[Path], typer.Option("--scene", help="scene TOML file")]
+Regime_ = Annotated[str | None, typer.Option("--regime", help="free-fall | inertial | viscous")]
+Size_ = Annotated[str | None, typer.Option("--size", help="L | M | S (d_p = 5, 1, 0.2 mm)")]
+Resolution_ = Annotated[int, typer.Option("--resolution", help=f"h_i / d_p ({presets.PAPER_RESOLUTION} = the paper's)")]
+SceneFile_ = Annotated[Path | None, typer.Option("--scene", help="scene TOML file")]
 
 
 def _fail(error: Exception) -> None:
@@ -57,9 +55,9 @@ def _table(rows: list[summary.Summary], title: str) -> Table:
 @app.command()
 def scale(
     fmt: Annotated[str, typer.Option("--format", help="table | json")] = "table",
-    d_p: Annotated[Optional[float], typer.Option("--d-p", help="particle diameter (m)")] = None,
-    mu_f: Annotated[Optional[float], typer.Option("--mu-f", help="fluid viscosity (Pa s)")] = None,
-    rho_f: Annotated[Optional[float], typer.Option("--rho-f", help="fluid density (kg/m^3)")] = None,
+    d_p: Annotated[float | None, typer.Option("--d-p", help="particle diameter (m)")] = None,
+    mu_f: Annotated[float | None, typer.Option("--mu-f", help="fluid viscosity (Pa s)")] = None,
+    rho_f: Annotated[float | None, typer.Option("--rho-f", help="fluid density (kg/m^3)")] = None,
     rho_p: Annotated[float, typer.Option("--rho-p", help="particle density (kg/m^3)")] = Particles.rho_p,
     youngs_modulus: Annotated[float, typer.Option("--E", help="Young's modulus (Pa)")] = presets.E_REF,
     resolution: Resolution_ = presets.PAPER_RESOLUTION,
@@ -86,8 +84,10 @@ def scale(
         return
     out.print(_table(rows, title))
     for row in rows:
-        out.print(f"[bold]{row.id}[/]: {row.physics}; DEM step {row.dt:.3g} s (limit {row.dt_limit:.3g} s: "
-                  f"{row.dt_limit_reason})")  # fmt: skip
+        out.print(
+            f"[bold]{row.id}[/]: {row.physics}; DEM step {row.dt:.3g} s (limit {row.dt_limit:.3g} s: "
+            f"{row.dt_limit_reason})"
+        )
 
 
 @app.command()
@@ -111,15 +111,15 @@ def render(
 
 @app.command()
 def run(
-    case: Annotated[Optional[Path], typer.Argument(help="rendered case folder")] = None,
+    case: Annotated[Path | None, typer.Argument(help="rendered case folder")] = None,
     regime: Regime_ = None,
     size: Size_ = None,
     resolution: Resolution_ = presets.DEFAULT_RESOLUTION,
     scene_file: SceneFile_ = None,
-    out_dir: Annotated[Optional[Path], typer.Option("--out", help="case folder (default: runs/<ID>-r<N>)")] = None,
+    out_dir: Annotated[Path | None, typer.Option("--out", help="case folder (default: runs/<ID>-r<N>)")] = None,
     engine: Annotated[str, typer.Option("--engine", help="auto | liggghts | cfdem | builtin")] = "auto",
     n_procs: Annotated[
-        Optional[int], typer.Option("--np", help="MPI processes (DEM-only runs; CFD-DEM cases use their scene's)")
+        int | None, typer.Option("--np", help="MPI processes (DEM-only runs; CFD-DEM cases use their scene's)")
     ] = None,
     resume: Annotated[bool, typer.Option("--resume", help="continue an interrupted run")] = False,
     force: Annotated[bool, typer.Option("--force", help="run again; old results move to archive/")] = False,
@@ -148,7 +148,9 @@ def run(
 @app.command()
 def analyze(case: Annotated[Path, typer.Argument(help="case folder with a finished run")]) -> None:
     """post/series.csv (t, x_f, y_t, Ekx_p, Eky_p, E0) and figures/*.png from a run's dumps."""
-    from cfdem_collapse.post import analyze_case  # pandas, matplotlib, foamlib: 0.7 s of imports the other verbs skip
+    from cfdem_collapse.analysis.report import (
+        analyze_case,
+    )  # pandas, matplotlib, foamlib: 0.7 s of imports the other verbs skip
 
     try:
         series_path, figures = analyze_case(case)

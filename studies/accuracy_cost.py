@@ -24,10 +24,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from cfdem_collapse import presets  # noqa: E402
-from cfdem_collapse.post import analyze_case  # noqa: E402
-from cfdem_collapse.render import render_case  # noqa: E402
-from cfdem_collapse.runner import run_case  # noqa: E402
+from cfdem_collapse.analysis.report import analyze_case  # noqa: E402
+from cfdem_collapse.case.render import render_case  # noqa: E402
+from cfdem_collapse.run.runner import run_case  # noqa: E402
+from cfdem_collapse.scene import presets  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "out"
 

@@ -18,8 +18,9 @@ neighbor {neighbor} bin
 """
 
 
-def hertz(dt: float, youngs_modulus: float = 5e6, poisson: float = 0.24, restitution: float = 0.5,
-          friction: float = 0.5) -> str:  # fmt: skip
+def hertz(
+    dt: float, youngs_modulus: float = 5e6, poisson: float = 0.24, restitution: float = 0.5, friction: float = 0.5
+) -> str:
     """One material type with Hertz contacts and tangential history, and the time step."""
     return f"""fix m1 all property/global youngsModulus peratomtype {youngs_modulus}
 fix m2 all property/global poissonsRatio peratomtype {poisson}
@@ -33,8 +34,12 @@ timestep {dt!r}
 
 def free_grains(dt: float = 1e-5) -> str:
     """Eight 2 mm grains on a 4 mm lattice in a 20 x 20 x 4 mm box, apart from each other and the walls."""
-    return granular_box((0.02, 0.02, 0.004)) + hertz(dt) + """lattice sc 0.004
+    return (
+        granular_box((0.02, 0.02, 0.004))
+        + hertz(dt)
+        + """lattice sc 0.004
 region seed block 0.002 0.018 0.008 0.012 0 0.004 units box
 create_atoms 1 region seed
 set group all diameter 0.002 density 2650
 """
+    )

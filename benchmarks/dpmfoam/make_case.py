@@ -1,7 +1,7 @@
 """A DPMFoam (OpenFOAM v1912) case equivalent to one of our rendered column-collapse cases.
 
 Benchmark fixture: OpenFOAM's own CFD-DEM solver DPMFoam on the scene of a
-case rendered by `cfdem_collapse.render.render_case`, so that a benchmark can
+case rendered by `cfdem_collapse.case.render.render_case`, so that a benchmark can
 set our coupler's speed against it. `make_dpmfoam_case(case_dir, out, end_time)`
 reads DIR/scene.toml, DIR/CFD/system/blockMeshDict and the packing
 DIR/DEM/post/packing.restart (built by `liggghts -in in.liggghts_init` in
@@ -57,9 +57,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cfdem_collapse.cfd_case import ALPHA_MIN
-from cfdem_collapse.scaling import G
-from cfdem_collapse.scene import Scene
+from cfdem_collapse.case.cfd import ALPHA_MIN
+from cfdem_collapse.scene.definition import Scene
+from cfdem_collapse.scene.scaling import G
 
 #: DPMFoam's name of the continuous phase (fields U.water, alpha.water, ...).
 PHASE = "water"
@@ -147,9 +147,13 @@ run             0
 """
         )
         proc = subprocess.run(
-            [liggghts, "-in", script.name, "-log", "log.dump"], cwd=tmp,
-            stdin=subprocess.DEVNULL, capture_output=True, text=True, check=False,
-        )  # fmt: skip
+            [liggghts, "-in", script.name, "-log", "log.dump"],
+            cwd=tmp,
+            stdin=subprocess.DEVNULL,
+            capture_output=True,
+            text=True,
+            check=False,
+        )
         dump = Path(tmp) / "packing.dump"
         if proc.returncode != 0 or not dump.is_file():
             raise RuntimeError(f"LIGGGHTS could not dump {restart}:\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}")
@@ -504,32 +508,40 @@ def make_dpmfoam_case(
 
     f = scene.fluid
     files["constant/transportProperties"] = _foam(
-        "dictionary", "constant", "transportProperties",
+        "dictionary",
+        "constant",
+        "transportProperties",
         f"""continuousPhase {PHASE};
 rho.{PHASE}       {f.rho_f!r};
 transportModel  Newtonian;
 // nu = mu_f / rho_f = {f.mu_f!r} / {f.rho_f!r}
 nu              {f.mu_f / f.rho_f!r};
 """,
-    )  # fmt: skip
+    )
     files["constant/g"] = _foam(
-        "uniformDimensionedVectorField", "constant", "g",
+        "uniformDimensionedVectorField",
+        "constant",
+        "g",
         f"dimensions      [0 1 -2 0 0 0 0];\nvalue           (0 {-G!r} 0);\n",
-    )  # fmt: skip
+    )
     files[f"constant/turbulenceProperties.{PHASE}"] = _foam(
         "dictionary", "constant", f"turbulenceProperties.{PHASE}", "simulationType  laminar;\n"
     )
     files[f"0/U.{PHASE}"] = _foam(
-        "volVectorField", "0", f"U.{PHASE}",
+        "volVectorField",
+        "0",
+        f"U.{PHASE}",
         "dimensions      [0 1 -1 0 0 0 0];\ninternalField   uniform (0 0 0);\n"
         + _boundary(walls, cyclics, "        type            noSlip;\n"),
-    )  # fmt: skip
+    )
     files["0/p"] = _foam(
-        "volScalarField", "0", "p",
+        "volScalarField",
+        "0",
+        "p",
         "// kinematic pressure, hydrostatic part included (DPMFoam's water feels g)\n"
         "dimensions      [0 2 -2 0 0 0 0];\ninternalField   uniform 0;\n"
         + _boundary(walls, cyclics, "        type            fixedFluxPressure;\n        value           uniform 0;\n"),
-    )  # fmt: skip
+    )
     files["system/controlDict"] = _control_dict(scene, n_cfd * dt_cfd, write_every)
     files["system/fvSchemes"] = _fv_schemes()
     files["system/fvSolution"] = _fv_solution()

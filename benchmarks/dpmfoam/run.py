@@ -28,9 +28,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from make_case import make_dpmfoam_case
 
-from cfdem_collapse import presets
-from cfdem_collapse.render import render_case
-from cfdem_collapse.solvers import run_foam
+from cfdem_collapse.case.render import render_case
+from cfdem_collapse.run.solver_env import run_foam
+from cfdem_collapse.scene import presets
 
 LOG = "log.DPMFoam"
 
@@ -128,8 +128,14 @@ def main(argv: list[str] | None = None) -> None:
             render_case(scene, case)
             print(f"building the packing of {scene.name} (LIGGGHTS, in.liggghts_init) ...", flush=True)
             with open(case / "DEM" / "log.init", "w") as log:
-                subprocess.run(["liggghts", "-in", "in.liggghts_init"], cwd=case / "DEM",
-                               stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, check=True)  # fmt: skip
+                subprocess.run(
+                    ["liggghts", "-in", "in.liggghts_init"],
+                    cwd=case / "DEM",
+                    stdin=subprocess.DEVNULL,
+                    stdout=log,
+                    stderr=subprocess.STDOUT,
+                    check=True,
+                )
         if out.exists():
             shutil.rmtree(out)
         make_dpmfoam_case(case, out, args.end_time)
@@ -146,11 +152,15 @@ def main(argv: list[str] | None = None) -> None:
             f"DEM (collision) steps: {log.collision_steps} ({log.collision_steps / log.cfd_steps:.2f} per CFD step, "
             f"max {log.max_subcycles}): {log.collision_steps / wall:.1f} DEM steps/s"
         )
-        print(f"same simulated time in our DEM steps ({scene.dt:.4g} s): {our_steps:.0f}, "
-              f"i.e. {our_steps / wall:.1f} of our DEM steps per wall second")  # fmt: skip
+        print(
+            f"same simulated time in our DEM steps ({scene.dt:.4g} s): {our_steps:.0f}, "
+            f"i.e. {our_steps / wall:.1f} of our DEM steps per wall second"
+        )
         ours = run_builtin(scene, case, root / "builtin", log.end_time)
-        print(f"built-in coupler, same grains and simulated time: {ours:.2f} s wall; DPMFoam / built-in = "
-              f"{wall / ours:.2f}")  # fmt: skip
+        print(
+            f"built-in coupler, same grains and simulated time: {ours:.2f} s wall; DPMFoam / built-in = "
+            f"{wall / ours:.2f}"
+        )
 
 
 def run_builtin(scene, case: Path, out: Path, end_time: float) -> float:

@@ -35,13 +35,13 @@ from pathlib import Path
 import numpy as np
 from foamlib import FoamFile
 
-from cfdem_collapse.cfd_case import cfd_context
+from cfdem_collapse.case.cfd import cfd_context
 from cfdem_collapse.coupler import models
 from cfdem_collapse.coupler.dem_library import Liggghts
 from cfdem_collapse.coupler.fluid import Boundaries, FluidSolver, StepReport
 from cfdem_collapse.coupler.models import BoxMesh
-from cfdem_collapse.scaling import G
-from cfdem_collapse.scene import Scene
+from cfdem_collapse.scene.definition import Scene
+from cfdem_collapse.scene.scaling import G
 
 RESUME_ENV = "CFDEM_COLLAPSE_RESUME"
 #: Pressure-CG iterations above which the AMG hierarchy is rebuilt. In a collapse the first
@@ -118,9 +118,11 @@ class Coupler:
         """Step 4: advance the fluid with the implicit momentum exchange."""
         eps = grid(state.eps, self.mesh)
         report = self.fluid.step(
-            alpha=eps, alpha_old=eps if self.eps_old is None else self.eps_old,
-            ksl=grid(state.ksl, self.mesh), us=grid(state.us_k, self.mesh),
-        )  # fmt: skip
+            alpha=eps,
+            alpha_old=eps if self.eps_old is None else self.eps_old,
+            ksl=grid(state.ksl, self.mesh),
+            us=grid(state.us_k, self.mesh),
+        )
         self.eps_old = eps
         self.last_report = report
 
@@ -143,8 +145,16 @@ def run(case: Path) -> None:
     scene = Scene.load(case / "scene.toml")
     ctx = cfd_context(scene)
     mesh = BoxMesh(ctx["nx"], ctx["ny"], ctx["nz"], ctx["cell_size"])
-    fluid = FluidSolver((mesh.nx, mesh.ny, mesh.nz), mesh.h, ctx["nu"], ctx["rho_f"], ctx["dt"],
-                        Boundaries.scene_box(), ddt_alpha=False, amg_rebuild_iterations=AMG_REBUILD_ITERATIONS)  # fmt: skip
+    fluid = FluidSolver(
+        (mesh.nx, mesh.ny, mesh.nz),
+        mesh.h,
+        ctx["nu"],
+        ctx["rho_f"],
+        ctx["dt"],
+        Boundaries.scene_box(),
+        ddt_alpha=False,
+        amg_rebuild_iterations=AMG_REBUILD_ITERATIONS,
+    )
     coupler = Coupler(fluid, mesh, ctx["rho_f"], ctx["nu"], ctx["alpha_min"])
     start = 0
     if os.environ.get(RESUME_ENV) == "1":
@@ -163,8 +173,11 @@ def run(case: Path) -> None:
             coupler.advance(dem, interval)
             t = (k + 1) * ctx["dt"]
             report = coupler.last_report
-            print(f"Time = {t:.10g}  continuity {report.continuity_error:.3g}  CFL {report.max_cfl:.3g}  "
-                  f"wall {time.perf_counter() - clock:.1f} s", flush=True)  # fmt: skip
+            print(
+                f"Time = {t:.10g}  continuity {report.continuity_error:.3g}  CFL {report.max_cfl:.3g}  "
+                f"wall {time.perf_counter() - clock:.1f} s",
+                flush=True,
+            )
             if (k + 1) % every == 0 or k + 1 == n_steps:
                 fluid.write_openfoam(case / "CFD" / f"{t:.10g}")  # Us written: the drag-weighted one
                 dem.command(f"write_restart {CHECKPOINT}")

@@ -452,8 +452,13 @@ def _vcycle(A0, H, b, x, xs, bs, rs):
         _spmv(ip, ii, ix, xl, rl)
         for i in range(hi - lo):
             rl[i] = bl[i] - rl[i]
-        _spmv(Rp[Rpo[lev] : Rpo[lev + 1]], Ri[Rio[lev] : Rio[lev + 1]], Rx[Rio[lev] : Rio[lev + 1]], rl,
-              bs[hi : vo[lev + 2]])  # fmt: skip
+        _spmv(
+            Rp[Rpo[lev] : Rpo[lev + 1]],
+            Ri[Rio[lev] : Rio[lev + 1]],
+            Rx[Rio[lev] : Rio[lev + 1]],
+            rl,
+            bs[hi : vo[lev + 2]],
+        )
     lo, hi = vo[nlev - 1], vo[nlev]
     m = hi - lo
     for i in range(m):
@@ -465,8 +470,13 @@ def _vcycle(A0, H, b, x, xs, bs, rs):
         lo, hi = vo[lev], vo[lev + 1]
         ip, ii, ix = _level_matrix(A0, Ap, Ai, Ax, Apo, Aio, lev)
         xl, rl = xs[lo:hi], rs[lo:hi]
-        _spmv(Pp[Ppo[lev] : Ppo[lev + 1]], Pi[Pio[lev] : Pio[lev + 1]], Px[Pio[lev] : Pio[lev + 1]],
-              xs[hi : vo[lev + 2]], rl)  # fmt: skip
+        _spmv(
+            Pp[Ppo[lev] : Ppo[lev + 1]],
+            Pi[Pio[lev] : Pio[lev + 1]],
+            Px[Pio[lev] : Pio[lev + 1]],
+            xs[hi : vo[lev + 2]],
+            rl,
+        )
         for i in range(hi - lo):
             xl[i] += rl[i]
         _gs(ip, ii, ix, xl, bs[lo:hi], False)
@@ -531,8 +541,13 @@ class _Pattern:
     precomputed (slot, weight) coefficient matrix C. Rows in `identity_rows` become identity rows.
     """
 
-    def __init__(self, n: int, terms: list[tuple[sp.spmatrix, sp.spmatrix, int]], n_w: int,
-                 identity_rows: np.ndarray | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        n: int,
+        terms: list[tuple[sp.spmatrix, sp.spmatrix, int]],
+        n_w: int,
+        identity_rows: np.ndarray | None = None,
+    ) -> None:
         rows, cols, coef, widx = [np.arange(n)], [np.arange(n)], [np.zeros(n)], [np.zeros(n, dtype=np.int64)]
         for T, S, off in terms:  # entry (i, j) += T[f, i] * w[off + f] * S[f, j]
             Tc = T.tocoo()
@@ -600,8 +615,13 @@ class _PressureSolver:
             ind = [m.indices.astype(i32) for m in mats]
             po = np.cumsum([0] + [len(p) for p in ptr]).astype(i64)
             io = np.cumsum([0] + [len(p) for p in ind]).astype(i64)
-            return (np.concatenate(ptr or [np.zeros(0, i32)]), np.concatenate(ind or [np.zeros(0, i32)]),
-                    np.concatenate([m.data.astype(float) for m in mats] or [np.zeros(0)]), po, io)  # fmt: skip
+            return (
+                np.concatenate(ptr or [np.zeros(0, i32)]),
+                np.concatenate(ind or [np.zeros(0, i32)]),
+                np.concatenate([m.data.astype(float) for m in mats] or [np.zeros(0)]),
+                po,
+                io,
+            )
 
         Ap, Ai, Ax, Apo, Aio = cat([lv.A for lv in lev[1:]])  # coarse level l is matrix l - 1
         Pp, Pi, Px, Ppo, Pio = cat([lv.P for lv in lev[:-1]])
@@ -611,8 +631,15 @@ class _PressureSolver:
         self.H = (Ap, Ai, Ax, Apo, Aio, Pp, Pi, Px, Ppo, Pio, Rp, Ri, Rx, Rpo, Rio, cinv, vo)
         self.work = (np.zeros(vo[-1]), np.zeros(vo[-1]), np.zeros(vo[-1]))
 
-    def solve(self, pat: _Pattern, data: np.ndarray, b: np.ndarray, x: np.ndarray, rtol: float, atol: float,
-              ) -> tuple[np.ndarray, int, bool]:  # fmt: skip
+    def solve(
+        self,
+        pat: _Pattern,
+        data: np.ndarray,
+        b: np.ndarray,
+        x: np.ndarray,
+        rtol: float,
+        atol: float,
+    ) -> tuple[np.ndarray, int, bool]:
         rebuilt = False
         if self.H is None or self.last_iterations > self.rebuild_iterations:
             self._build(pat.scipy(data))
@@ -814,16 +841,21 @@ class FluidSolver:
         self._Dall, self._DallT = _Csr(Dall), _Csr(Dall.T)
         self._Hb_full = sp.hstack([Dall.T, PL.T, PR.T]).tocsc()
         I_U = sp.identity(nU, format="csr")
-        self._mpat = _Pattern(nU, [(I_U, I_U, 0), (Dall, Dall, nU), (PL, Dall, nU + nCV), (PR, Dall, nU + 2 * nCV)],
-                              nU + 3 * nCV, bmask)  # fmt: skip
+        self._mpat = _Pattern(
+            nU, [(I_U, I_U, 0), (Dall, Dall, nU), (PL, Dall, nU + nCV), (PR, Dall, nU + 2 * nCV)], nU + 3 * nCV, bmask
+        )
         if self.transpose:  # div(eps nu dev2(T(grad U))) = T1 @ ((Ma @ alpha) * (T0 @ U))
             T0, Ma, T1 = [], [], [[None] * 9 for _ in range(3)]
             for c in range(3):
                 for d in range(3):
                     k = 3 * c + d
                     if d == c:
-                        T0.append([((1.0 if e == c else 0.0) - 2.0 / 3.0) * _op3(e, "dcell", F[e], per[e]) / h
-                                   for e in range(3)])  # fmt: skip
+                        T0.append(
+                            [
+                                ((1.0 if e == c else 0.0) - 2.0 / 3.0) * _op3(e, "dcell", F[e], per[e]) / h
+                                for e in range(3)
+                            ]
+                        )
                         Ma.append(nu * sp.identity(n, format="csr"))
                         T1[c][k] = _op3(c, "dface", N, per[c]) / h
                     else:
@@ -1054,8 +1086,9 @@ class FluidSolver:
         idx[c] = 1 if s == 0 else self.F[c][c] - 2
         return tuple(idx)
 
-    def _solve_momentum(self, data: np.ndarray, diag: np.ndarray, b: np.ndarray, x: np.ndarray,
-                        report: StepReport) -> np.ndarray:  # fmt: skip
+    def _solve_momentum(
+        self, data: np.ndarray, diag: np.ndarray, b: np.ndarray, x: np.ndarray, report: StepReport
+    ) -> np.ndarray:
         """A x = b per component to ||r_c|| < u_rtol ||b_c|| (BiCGStab's rule, as scipy's).
 
         With CFL << 1 and dt << h^2/nu the matrix is strongly diagonally dominant and a few Jacobi
@@ -1064,8 +1097,19 @@ class FluidSolver:
         uo = self._uo
         bn = np.sqrt(np.add.reduceat(b * b, uo[:-1]))
         tol = np.maximum(self.u_rtol * bn, self.u_rtol * 1e-3 * (bn + 1e-300))
-        its = _jacobi(self._mpat.indptr, self._mpat.indices, data, diag, b, x, np.empty(len(b)), uo, tol, 30,
-                      np.empty(3, np.int64))  # fmt: skip
+        its = _jacobi(
+            self._mpat.indptr,
+            self._mpat.indices,
+            data,
+            diag,
+            b,
+            x,
+            np.empty(len(b)),
+            uo,
+            tol,
+            30,
+            np.empty(3, np.int64),
+        )
         for c in range(3):
             sl = slice(uo[c], uo[c + 1])
             if bn[c] == 0.0:  # as scipy: the solution of A x = 0
@@ -1077,8 +1121,16 @@ class FluidSolver:
                 def cb(_x, count=count):
                     count[0] += 1
 
-                xc, info = spla.bicgstab(A, b[sl], x0=x[sl], rtol=self.u_rtol, atol=float(tol[c]),
-                                         M=sp.diags(1.0 / diag[sl]), maxiter=500, callback=cb)  # fmt: skip
+                xc, info = spla.bicgstab(
+                    A,
+                    b[sl],
+                    x0=x[sl],
+                    rtol=self.u_rtol,
+                    atol=float(tol[c]),
+                    M=sp.diags(1.0 / diag[sl]),
+                    maxiter=500,
+                    callback=cb,
+                )
                 if info != 0:
                     xc = spla.spsolve(A.tocsc(), b[sl])
                 x[sl] = xc
@@ -1236,9 +1288,13 @@ def blockmesh_dict(shape: tuple[int, int, int], h: float, boundaries: Boundaries
     L, H, W = nx * h, ny * h, nz * h
     verts = [(0, 0, 0), (L, 0, 0), (L, H, 0), (0, H, 0), (0, 0, W), (L, 0, W), (L, H, W), (0, H, W)]
     faces = {
-        "left": "(0 4 7 3)", "right": "(2 6 5 1)", "bottom": "(1 5 4 0)",
-        "top": "(3 7 6 2)", "front": "(0 3 2 1)", "back": "(4 5 6 7)",
-    }  # fmt: skip
+        "left": "(0 4 7 3)",
+        "right": "(2 6 5 1)",
+        "bottom": "(1 5 4 0)",
+        "top": "(3 7 6 2)",
+        "front": "(0 3 2 1)",
+        "back": "(4 5 6 7)",
+    }
     parts = []
     for d in range(3):
         for s in (0, 1):

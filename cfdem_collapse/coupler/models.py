@@ -209,9 +209,7 @@ def cell_sum(cells: ParticleCells, values: np.ndarray, mesh: BoxMesh) -> np.ndar
     return np.bincount(cells.cell, weights=cells.weight * values[cells.particle], minlength=mesh.n_cells)
 
 
-def difelice_coefficient(
-    d: np.ndarray, eps: np.ndarray, u_rel: np.ndarray, rho_f: float, nu: float
-) -> np.ndarray:
+def difelice_coefficient(d: np.ndarray, eps: np.ndarray, u_rel: np.ndarray, rho_f: float, nu: float) -> np.ndarray:
     """Di Felice drag coefficient K_i (kg/s), F_i = K_i (u_f - v_i) (J19 eqs. C.10-C.12; facts 3).
 
         Re_p = eps d |u_r| / nu,  C_d = (0.63 + 4.8 / sqrt(Re_p))^2,

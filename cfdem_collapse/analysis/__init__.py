@@ -1,0 +1,5 @@
+"""Analysis: output turned into J19's quantities and figures.
+
+series (x_f, y_t, kinetic energies, flow-depth profiles), figures (matplotlib),
+report (a case's post/ tables and figures/).
+"""

@@ -1,0 +1,102 @@
+"""PNG figures in the style of J19 Figs. 6-8, from post/series.csv and post/profiles.csv."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from cfdem_collapse.analysis.series import normalized  # noqa: E402
+from cfdem_collapse.scene.definition import Scene  # noqa: E402
+from cfdem_collapse.scene.scaling import Regime  # noqa: E402
+
+_TIME_LABEL = {Regime.FREE_FALL: "$t/t_F$", Regime.INERTIAL: "$t/t_I$", Regime.VISCOUS: "$t/t_V$"}
+
+
+def _with_inset(main_x, main_y, inset_x, inset_y, xlabel, ylabel, inset_ylabel, title, path: Path) -> Path:
+    fig, ax = plt.subplots(figsize=(5, 3.6), constrained_layout=True)
+    ax.plot(main_x, main_y, "k-")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    inset = ax.inset_axes((0.58, 0.14, 0.38, 0.36))
+    inset.plot(inset_x, inset_y, "k-", lw=0.8)
+    inset.set_xlabel("t (s)", fontsize=7)
+    inset.set_ylabel(inset_ylabel, fontsize=7)
+    inset.tick_params(labelsize=6)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def draw(series: pd.DataFrame, profiles: pd.DataFrame, scene: Scene, out_dir: Path) -> list[Path]:
+    """Front position (Fig. 7a-c), top height (Fig. 7d-f), energies (Fig. 8) and deposit profiles."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    norm = normalized(series, scene)
+    tlabel = _TIME_LABEL[scene.regime]
+    title = f"{scene.name}: h_i = {scene.column.h_i:g} d_p, d_p = {scene.d_p * 1e3:g} mm"
+    paths = [
+        _with_inset(
+            norm["t"],
+            norm["x_f"],
+            series["t"],
+            series["x_f"] - scene.l_i,
+            tlabel,
+            "$(x_f - l_i)/l_i$",
+            "$x_f - l_i$ (m)",
+            title,
+            out_dir / "front_position.png",
+        ),
+        _with_inset(
+            norm["t"],
+            norm["y_t"],
+            series["t"],
+            series["y_t"] - scene.h_i,
+            tlabel,
+            "$(y_t - h_i)/h_i$",
+            "$y_t - h_i$ (m)",
+            title,
+            out_dir / "top_height.png",
+        ),
+    ]
+
+    fig, ax = plt.subplots(figsize=(5, 3.6), constrained_layout=True)
+    ax.plot(norm["t"], norm["Ekx_p"], "k-", label="$E^p_{kx}/E_0$")
+    ax.plot(norm["t"], norm["Eky_p"], "-", color="0.55", label="$E^p_{ky}/E_0$")
+    for column, color in (("Ekx_f", "k"), ("Eky_f", "0.55")):
+        if column in series:
+            ax.plot(norm["t"], series[column] / series["E0"], "--", color=color, label=f"$E^f_{{k{column[2]}}}/E_0$")
+    ax.set_xlabel(tlabel)
+    ax.set_ylabel("$E_k/E_0$")
+    ax.set_title(title, fontsize=9)
+    ax.legend(frameon=False)
+    paths.append(out_dir / "kinetic_energy.png")
+    fig.savefig(paths[-1], dpi=130)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 2.6), constrained_layout=True)
+    times = sorted(profiles["t"].unique())
+    picks = [times[round(i * (len(times) - 1) / 4)] for i in range(5)]
+    for i, t in enumerate(picks):
+        p = profiles[profiles["t"] == t]
+        final = i == len(picks) - 1
+        ax.step(
+            p["x"] / scene.l_i,
+            p["h"] / scene.h_i,
+            where="post",
+            color="k" if final else str(0.75 - 0.15 * i),
+            lw=1.6 if final else 0.9,
+            label=f"{tlabel} = {t / scene.regime_time:.2f}" + (" (final)" if final else ""),
+        )
+    ax.set_xlabel("$x/l_i$")
+    ax.set_ylabel("$h/h_i$")
+    ax.set_title(f"{title}: flow-depth profiles", fontsize=9)
+    ax.legend(frameon=False, fontsize=7)
+    paths.append(out_dir / "deposit_profile.png")
+    fig.savefig(paths[-1], dpi=130)
+    plt.close(fig)
+    return paths

@@ -1,0 +1,31 @@
+"""Post-process a case folder: dumps (+ CFD fields) -> post/series.csv, post/profiles.csv, figures/*.png."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from cfdem_collapse.analysis import figures
+from cfdem_collapse.analysis.series import series
+from cfdem_collapse.case.render import DUMP_DIR
+from cfdem_collapse.output.dumps import read_frames
+from cfdem_collapse.output.foam_fields import merge_fluid_energies
+from cfdem_collapse.scene.definition import Scene
+
+
+def analyze_case(case: Path) -> tuple[Path, list[Path]]:
+    """Analyse the particle dumps of a case; returns the series file and the figures.
+
+    Where the case has CFD output, series.csv also gets the fluid energies
+    Ekx_f, Eky_f at the frame times (fluid.merge_fluid_energies).
+    """
+    scene_file = case / "scene.toml"
+    if not scene_file.exists():
+        raise FileNotFoundError(f"{case} is not a case folder (no scene.toml)")
+    scene = Scene.load(scene_file)
+    table, profiles = series(read_frames(case / DUMP_DIR), scene)
+    table = merge_fluid_energies(table, case, scene)
+    post = case / "post"
+    post.mkdir(exist_ok=True)
+    table.to_csv(post / "series.csv", index=False)
+    profiles.to_csv(post / "profiles.csv", index=False)
+    return post / "series.csv", figures.draw(table, profiles, scene, case / "figures")

@@ -1,0 +1,452 @@
+"""Run a rendered case with a solver engine, with progress, logs and a manifest.
+
+Engines: `liggghts` (DEM only, Debian's LIGGGHTS) for dry scenes; `cfdem`
+(CFDEMcoupling's cfdemSolverPiso, the steps of the case's Allrun) where it is
+installed. `auto` picks the first that fits the scene. Every command's output
+goes to logs/, every run is recorded in manifest.json (scene, versions, seed,
+command lines, wall times, exit status); nothing produced earlier is deleted:
+a finished case is not re-run unless forced, and then its results are moved
+to archive/<time>/.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import re
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeRemainingColumn
+
+from cfdem_collapse import __version__
+from cfdem_collapse.case.cfd import cfd_context
+from cfdem_collapse.case.render import dem_context
+from cfdem_collapse.run.solver_env import foam_env
+from cfdem_collapse.scene.definition import Scene
+from cfdem_collapse.scene.physics import select_physics
+
+ENGINES = ("auto", "liggghts", "cfdem", "builtin")
+MANIFEST = "manifest.json"
+PACKING = Path("DEM/post/packing.restart")
+RESTART_DIR = Path("DEM/post/restart")
+#: The DEM checkpoint cfdemSolverPiso writes at every CFD write time (CFD/constant/liggghtsCommands).
+CFDEM_RESTART = RESTART_DIR / "liggghts.restartCFDEM"
+#: Environment variable that makes the coupled DEM script start from CFDEM_RESTART.
+RESUME_ENV = "CFDEM_COLLAPSE_RESUME"
+#: What a run produces (moved to archive/ by --force; the packing and the mesh are kept).
+RUN_OUTPUTS = ("DEM/post/dumps", "DEM/post/restart", "logs", "post", "figures", MANIFEST)
+
+_THERMO_ROW = re.compile(r"^\s*(\d+)(\s+[-+0-9.eE]+)+\s*$")
+_FOAM_TIME = re.compile(r"^Time = ([-+0-9.eE]+)(\s|$)")
+_VERSION = re.compile(r"LIGGGHTS \(Version ([^)]*)\)")
+
+
+class RunError(RuntimeError):
+    """A run that cannot start or did not finish; the message says why and what to do."""
+
+
+LineProgress = Callable[[str], float | None]
+
+
+def liggghts_progress(dt: float) -> LineProgress:
+    """Simulated time from a LIGGGHTS thermo row (step x dt; the release run starts at step 0)."""
+
+    def parse(line: str) -> float | None:
+        row = _THERMO_ROW.match(line)
+        return int(row.group(1)) * dt if row else None
+
+    return parse
+
+
+def foam_progress(line: str) -> float | None:
+    """Simulated time from an OpenFOAM solver's 'Time = t' line."""
+    match = _FOAM_TIME.match(line)
+    return float(match.group(1)) if match else None
+
+
+@dataclass
+class Command:
+    """One solver invocation of a run."""
+
+    name: str
+    argv: list[str]
+    cwd: Path
+    end_time: float = 0.0  # simulated time at the end of the command (for progress); 0: none
+    progress: LineProgress | None = None
+    env: dict[str, str] = field(default_factory=dict)  # added to the environment
+
+    def shell(self) -> str:
+        """The command as one copy-pasteable shell line."""
+        env = "".join(f"{k}={v} " for k, v in self.env.items())
+        return f"(cd {shlex.quote(str(self.cwd))} && {env}{shlex.join(self.argv)})"
+
+
+@dataclass
+class Manifest:
+    """The record of a case's runs (manifest.json)."""
+
+    path: Path
+    data: dict = field(default_factory=dict)
+
+    @classmethod
+    def open(cls, case: Path) -> Manifest:
+        path = case / MANIFEST
+        return cls(path, json.loads(path.read_text()) if path.exists() else {})
+
+    def save(self) -> None:
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(self.data, indent=2, default=str))
+        tmp.replace(self.path)
+
+    @property
+    def status(self) -> str | None:
+        return self.data.get("status")
+
+
+def _which(name: str, hint: str) -> str:
+    exe = shutil.which(name)
+    if exe is None:
+        raise RunError(f"{name} not found on PATH: {hint}")
+    return exe
+
+
+def choose_engine(scene: Scene, engine: str) -> str:
+    """Resolve `auto` and refuse an engine that cannot simulate the scene's physics."""
+    if engine not in ENGINES:
+        raise RunError(f"engine = {engine!r}: choose one of {'|'.join(ENGINES)}")
+    plan = select_physics(scene)
+    if engine == "auto":
+        if not plan.fluid:
+            return "liggghts"
+        return "cfdem" if shutil.which("cfdemSolverPiso") else "builtin"
+    if plan.fluid and engine == "liggghts":
+        raise RunError(
+            f"scene {scene.name} needs the fluid ({plan.reason}); engine 'liggghts' runs DEM only: "
+            "use --engine cfdem (CFDEMcoupling) or --engine auto"
+        )
+    if not plan.fluid and engine != "liggghts":
+        raise RunError(f"scene {scene.name} runs DEM only ({plan.reason}): use --engine liggghts or auto")
+    return engine
+
+
+def latest_restart(case: Path) -> Path | None:
+    """Newest LIGGGHTS restart file of an interrupted DEM-only run."""
+    files = sorted((case / RESTART_DIR).glob("run.*.restart"), key=lambda p: int(p.name.split(".")[1]))
+    return files[-1] if files else None
+
+
+def _mpi_launcher(n_procs: int) -> list[str]:
+    if n_procs == 1:
+        return []
+    return [_which("mpirun", "apt-get install openmpi-bin"), "-np", str(n_procs)]
+
+
+_LIGGGHTS_HINT = "apt-get install liggghts libliggghts3 (or `make setup`)"
+
+
+def _liggghts_argv(n_procs: int, script: str) -> list[str]:
+    """LIGGGHTS on `script`, line-buffered so progress streams and a fatal error reaches the log."""
+    return [*_mpi_launcher(n_procs), "stdbuf", "-oL", _which("liggghts", _LIGGGHTS_HINT), "-in", script]
+
+
+def _packing(case: Path, scene: Scene, n_procs: int) -> list[Command]:
+    """The packing run (pour, settle, trim), unless its restart file exists."""
+    if (case / PACKING).exists():
+        return []
+    argv = _liggghts_argv(n_procs, "in.liggghts_init")
+    context = dem_context(scene)
+    end = (context["n_settle_steps"] + context["n_relax_steps"]) * scene.dt
+    return [Command("packing", argv, case / "DEM", end, liggghts_progress(scene.dt))]
+
+
+def _mesh(case: Path) -> list[Command]:
+    """blockMesh and checkMesh of the CFD box, unless the mesh exists."""
+    cfd = case / "CFD"
+    if (cfd / "constant/polyMesh/points").exists():
+        return []
+    return [Command("blockMesh", ["blockMesh"], cfd), Command("checkMesh", ["checkMesh"], cfd)]
+
+
+def liggghts_commands(case: Path, scene: Scene, n_procs: int, resume: bool) -> list[Command]:
+    """DEM-only sequence: packing (unless done), then the release run."""
+    commands = _packing(case, scene, n_procs)
+    dem = case / "DEM"
+    run = _liggghts_argv(n_procs, "in.liggghts_run")
+    if resume:
+        restart = latest_restart(case)
+        if restart is None:
+            raise RunError(f"{case}: nothing to resume (no restart file in {RESTART_DIR}); run without --resume")
+        run += ["-var", "restart_file", str(restart.relative_to(dem))]
+    commands.append(Command("release", run, dem, scene.end_time, liggghts_progress(scene.dt)))
+    return commands
+
+
+_CFDEM_HINT = (
+    "CFDEMcoupling-PUBLIC 3.8 (built against OpenFOAM-6) is not packaged by Debian: install it and source its "
+    "bashrc so that cfdemSolverPiso is on PATH, or run the scene with --engine builtin"
+)
+
+
+def cfdem_commands(case: Path, scene: Scene, resume: bool, require_solver: bool = True) -> list[Command]:
+    """The steps of the case's Allrun: mesh, packing, decomposition, cfdemSolverPiso, reconstruction.
+
+    The processor count is the scene's (numerics.n_procs), from which the
+    rendered decomposeParDict and LIGGGHTS `processors` grid derive. On resume
+    the solver starts from the latest CFD time (controlDict: startFrom
+    latestTime) and LIGGGHTS from the checkpoint written at that time.
+    """
+    solver = _which("cfdemSolverPiso", _CFDEM_HINT) if require_solver else "cfdemSolverPiso"
+    ctx = cfd_context(scene)
+    n = ctx["n_procs"]
+    cfd = case / "CFD"
+    commands = [*_mesh(case), *_packing(case, scene, n)]
+    if n > 1 and not (cfd / "processor0").exists():
+        commands.append(Command("decomposePar", ["decomposePar"], cfd))
+    env = {}
+    if resume:
+        if not (case / CFDEM_RESTART).exists():
+            raise RunError(f"{case}: nothing to resume ({CFDEM_RESTART} missing); run without --resume")
+        env[RESUME_ENV] = "1"
+    solve = [*_mpi_launcher(n), solver, *(["-parallel"] if n > 1 else [])]
+    commands.append(Command("cfdemSolverPiso", solve, cfd, ctx["end_time"], foam_progress, env))
+    if n > 1:
+        commands.append(Command("reconstructPar", ["reconstructPar", "-noLagrangian"], cfd))
+    return commands
+
+
+def engine_commands(
+    case: Path, scene: Scene, engine: str, n_procs: int | None, resume: bool, dry_run: bool = False
+) -> list[Command]:
+    """The command sequence of a (resolved) engine for a case; dry_run does not require the solver."""
+    if engine == "liggghts":
+        return liggghts_commands(case, scene, n_procs or 1, resume)
+    if n_procs not in (None, scene.numerics.n_procs):
+        raise RunError(
+            f"--np {n_procs}: a CFD-DEM case runs on its scene's numerics.n_procs = {scene.numerics.n_procs} "
+            "(the mesh decomposition and the LIGGGHTS processor grid derive from it): render it with that count"
+        )
+    if engine == "cfdem":
+        return cfdem_commands(case, scene, resume, require_solver=not dry_run)
+    return builtin_commands(case, scene, resume)
+
+
+def builtin_commands(case: Path, scene: Scene, resume: bool) -> list[Command]:
+    """Packing, then the built-in coupler in a child process (a LIGGGHTS error ends that process only)."""
+    if scene.numerics.n_procs != 1:
+        raise RunError(
+            f"numerics.n_procs = {scene.numerics.n_procs}: the built-in coupler hosts one serial LIGGGHTS; "
+            "render the scene with n_procs = 1 (or run it with --engine cfdem)"
+        )
+    env = {}
+    if resume:
+        if not (case / CFDEM_RESTART).exists():
+            raise RunError(f"{case}: nothing to resume ({CFDEM_RESTART} missing); run without --resume")
+        env[RESUME_ENV] = "1"
+    coupled = Command(
+        "coupler",
+        [sys.executable, "-m", "cfdem_collapse.coupler", str(case.resolve())],
+        case,
+        cfd_context(scene)["end_time"],
+        foam_progress,
+        env,
+    )
+    return [*_mesh(case), *_packing(case, scene, 1), coupled]
+
+
+def _cfd_time_dirs(case: Path) -> list[Path]:
+    """CFD output: time directories other than 0/, and processor*/ decompositions."""
+    cfd = case / "CFD"
+    if not cfd.is_dir():
+        return []
+    out = []
+    for path in cfd.iterdir():
+        try:
+            is_time = float(path.name) > 0
+        except ValueError:
+            is_time = False
+        if path.is_dir() and (is_time or path.name.startswith("processor") or path.name == "postProcessing"):
+            out.append(path)
+    return out
+
+
+def archive_outputs(case: Path) -> Path:
+    """Move a previous run's outputs to archive/<UTC time>/ (never delete them)."""
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+    target = case / "archive" / stamp
+    for src in [case / rel for rel in RUN_OUTPUTS] + _cfd_time_dirs(case):
+        if src.exists():
+            dst = target / src.relative_to(case)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            src.rename(dst)
+    return target
+
+
+ProgressHook = Callable[[float, float], None]
+
+
+def _execute(command: Command, log: Path, on_progress: ProgressHook) -> tuple[int, str]:
+    """Run one command, teeing its output to `log`; returns (exit status, solver version)."""
+    version = ""
+    with open(log, "w") as sink:
+        process = subprocess.Popen(
+            command.argv,
+            cwd=command.cwd,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            text=True,
+            env={**foam_env(), "PWD": str(command.cwd.resolve()), **command.env},
+            start_new_session=True,
+        )
+        try:
+            assert process.stdout is not None
+            for line in process.stdout:
+                sink.write(line)
+                if not version and (match := _VERSION.search(line)):
+                    version = match.group(1)
+                if command.progress and (t := command.progress(line)) is not None:
+                    on_progress(t, command.end_time)
+            return process.wait(), version
+        except KeyboardInterrupt:
+            os.killpg(process.pid, signal.SIGTERM)
+            try:
+                process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(process.pid, signal.SIGKILL)
+            raise
+
+
+def _check_state(case: Path, manifest: Manifest, resume: bool, force: bool) -> None:
+    if resume and force:
+        raise RunError("--resume and --force exclude each other")
+    if manifest.status == "finished" and not force:
+        raise RunError(f"{case} has a finished run; use --force to run again (results move to archive/)")
+    if manifest.status in ("running", "interrupted", "failed") and not (resume or force):
+        raise RunError(f"{case} has a {manifest.status} run; use --resume to continue it or --force to start over")
+
+
+def load_case(case: Path) -> Scene:
+    scene_file = case / "scene.toml"
+    if not scene_file.exists():
+        raise RunError(f"{case} is not a case folder (no scene.toml): render it with `collapse render`")
+    return Scene.load(scene_file)
+
+
+def run_case(
+    case: Path,
+    engine: str = "auto",
+    n_procs: int | None = None,
+    resume: bool = False,
+    force: bool = False,
+    console: Console | None = None,
+) -> Manifest:
+    """Run a rendered case folder to its end time; returns the manifest."""
+    console = console or Console(stderr=True)
+    scene = load_case(case)
+    engine = choose_engine(scene, engine)
+    manifest = Manifest.open(case)
+    _check_state(case, manifest, resume, force)
+    if force and manifest.status:
+        console.print(f"previous results moved to {archive_outputs(case)}")
+        manifest = Manifest.open(case)
+    commands = engine_commands(case, scene, engine, n_procs, resume)
+    for folder in ("logs", "DEM/post/dumps", RESTART_DIR):
+        (case / folder).mkdir(parents=True, exist_ok=True)
+    manifest.data.update(
+        {
+            "scene": scene.to_dict(),
+            "engine": engine,
+            "n_procs": n_procs or scene.numerics.n_procs,
+            "seed": scene.numerics.seed,
+            "dt": scene.dt,
+            "end_time": scene.end_time,
+            "n_steps": scene.n_steps,
+            "versions": {"cfdem_collapse": __version__, "python": sys.version.split()[0], "host": platform.node()},
+            "status": "running",
+        }
+    )
+    manifest.data.setdefault("commands", [])
+    manifest.save()
+    for command in commands:
+        attempt = sum(c["name"] == command.name for c in manifest.data["commands"])
+        log = case / "logs" / f"{command.name}{f'.{attempt}' if attempt else ''}.log"
+        record = {
+            "name": command.name,
+            "argv": command.argv,
+            "cwd": str(command.cwd),
+            "env": command.env,
+            "log": str(log),
+            "started": datetime.now(UTC).isoformat(),
+        }
+        manifest.data["commands"].append(record)
+        start = time.perf_counter()
+        try:
+            with _progress_bar(console, command.name) as hook:
+                status, version = _execute(command, log, hook)
+        except KeyboardInterrupt:
+            record.update(wall_time=time.perf_counter() - start, exit_status="interrupted")
+            manifest.data["status"] = "interrupted"
+            manifest.save()
+            raise RunError(
+                f"interrupted during {command.name}; outputs kept; continue with `collapse run {case} --resume`"
+            ) from None
+        record.update(wall_time=time.perf_counter() - start, exit_status=status)
+        if version:
+            manifest.data["versions"]["liggghts"] = version
+        if status != 0:
+            manifest.data["status"] = "failed"
+            manifest.save()
+            tail = "".join(log.read_text().splitlines(keepends=True)[-8:])
+            raise RunError(f"{command.name} failed (exit {status}); see {log}:\n{tail}")
+        manifest.save()
+    manifest.data["status"] = "finished"
+    manifest.data["wall_time"] = sum(c.get("wall_time", 0.0) for c in manifest.data["commands"])
+    manifest.save()
+    return manifest
+
+
+class _progress_bar:
+    """Rich progress bar over simulated time, with ETA; plain lines every 10% when not on a terminal."""
+
+    def __init__(self, console: Console, name: str) -> None:
+        self.console, self.name = console, name
+        self.progress = Progress(
+            TextColumn(name),
+            BarColumn(),
+            TextColumn("t = {task.fields[t]:.4g} / {task.total:.4g} s"),
+            TimeRemainingColumn(),
+            console=console,
+            disable=not console.is_terminal,
+        )
+        self.task: TaskID | None = None
+        self.start = time.perf_counter()
+        self.last_decile = -1
+
+    def __enter__(self) -> ProgressHook:
+        self.progress.__enter__()
+        return self.update
+
+    def update(self, t: float, end: float) -> None:
+        if self.task is None:
+            self.task = self.progress.add_task(self.name, total=end, t=0.0)
+        self.progress.update(self.task, completed=min(t, end), t=t)
+        decile = int(10 * t / end)
+        if not self.console.is_terminal and decile > self.last_decile:
+            self.last_decile = decile
+            elapsed = time.perf_counter() - self.start
+            eta = f", ETA {elapsed * (end - t) / t:.0f} s" if t > 0 else ""
+            self.console.print(f"{self.name}: t = {t:.4g} / {end:.4g} s ({100 * t / end:.0f}%{eta})")
+
+    def __exit__(self, *exc: object) -> None:
+        self.progress.__exit__(None, None, None)

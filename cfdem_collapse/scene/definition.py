@@ -1,0 +1,309 @@
+"""A scene: everything that defines one column-collapse simulation, in SI units.
+
+Geometry is given in multiples of the mean particle diameter d_p, as in J19
+section 3.1 (l_i = h_i = 30 d_p, L = 150 d_p, H = 80 d_p, W = 10 d_p). A scene
+is validated on construction; an invalid one raises SceneError naming the
+field, the value and the limit. Scenes round-trip through TOML.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from cfdem_collapse.scene import scaling
+from cfdem_collapse.scene.scaling import Regime
+
+
+class SceneError(ValueError):
+    """An invalid scene: the message names the field, its value and the limit."""
+
+
+@dataclass(frozen=True)
+class Column:
+    """Initial column behind the gate, in particle diameters (J19 Fig. 2b)."""
+
+    l_i: float = 30.0
+    h_i: float = 30.0
+
+    @property
+    def aspect_ratio(self) -> float:
+        """a = h_i / l_i."""
+        return self.h_i / self.l_i
+
+
+@dataclass(frozen=True)
+class Domain:
+    """Box L x H x W in particle diameters; periodic in the width z (J19 section 3.1)."""
+
+    L: float = 150.0
+    H: float = 80.0
+    W: float = 10.0
+
+
+@dataclass(frozen=True)
+class Particles:
+    """Grains and their Hertz contact parameters (J19 section 3.1, Table 1)."""
+
+    d_p: float = 1e-3
+    sigma_d: float = 0.1
+    rho_p: float = 2650.0
+    youngs_modulus: float = 2.5e8
+    poisson_ratio: float = 0.24
+    friction: float = 0.5
+    restitution: float = 0.5
+    d_b: float = 1.0  # base-particle diameter in units of d_p
+
+
+@dataclass(frozen=True)
+class Fluid:
+    """Ambient Newtonian fluid."""
+
+    rho_f: float = 1000.0
+    mu_f: float = 1e-3
+
+
+@dataclass(frozen=True)
+class Numerics:
+    """Discretisation and output. None means "derive the stable / regime default"."""
+
+    dt: float | None = None
+    cell_size: float = 2.0  # CFD cell edge in units of d_p (J19 section 3.1)
+    coupling_interval: int = 10  # DEM steps per CFD step (J19: 1e-5 s / 1e-6 s)
+    end_time: float | None = None
+    n_frames: int = 60
+    seed: int = 5489
+    n_procs: int = 1
+
+
+#: Default end time in units of the regime's macroscopic time scale: J19 Fig. 8
+#: shows the particle energy dissipated by t/t_F = 5 (free-fall), t/t_I = 2.5
+#: (inertial, the fluid energy decays later) and t/t_V = 1 (viscous).
+END_TIME_IN_REGIME_TIME = {Regime.FREE_FALL: 6.0, Regime.INERTIAL: 4.0, Regime.VISCOUS: 1.0}
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One immersed (or dry) granular column collapse."""
+
+    name: str = "custom"
+    column: Column = field(default_factory=Column)
+    domain: Domain = field(default_factory=Domain)
+    particles: Particles = field(default_factory=Particles)
+    fluid: Fluid | None = field(default_factory=Fluid)
+    numerics: Numerics = field(default_factory=Numerics)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    # --- dimensional geometry (m) ---
+    @property
+    def d_p(self) -> float:
+        return self.particles.d_p
+
+    @property
+    def l_i(self) -> float:
+        return self.column.l_i * self.d_p
+
+    @property
+    def h_i(self) -> float:
+        return self.column.h_i * self.d_p
+
+    @property
+    def size(self) -> tuple[float, float, float]:
+        """Domain (L, H, W) in metres."""
+        return (self.domain.L * self.d_p, self.domain.H * self.d_p, self.domain.W * self.d_p)
+
+    # --- particle size distribution ---
+    @property
+    def diameter_classes(self) -> list[tuple[float, float]]:
+        """Discrete Gaussian of diameters: (diameter, number fraction) pairs.
+
+        LIGGGHTS' particletemplate/sphere has one radius each, so the Gaussian
+        (mean d_p, std sigma_d d_p, J19 section 3.1) is sampled at
+        d_p (1 + k sigma_d), k = -2..2, weighted by the normal density.
+        """
+        p = self.particles
+        if p.sigma_d == 0.0:
+            return [(p.d_p, 1.0)]
+        ks = range(-2, 3)
+        weights = [math.exp(-0.5 * k * k) for k in ks]
+        total = sum(weights)
+        return [(p.d_p * (1.0 + k * p.sigma_d), w / total) for k, w in zip(ks, weights)]
+
+    @property
+    def r_min(self) -> float:
+        return min(d for d, _ in self.diameter_classes) / 2.0
+
+    # --- scaling ---
+    @property
+    def step_limit(self) -> scaling.StepLimit:
+        p = self.particles
+        return scaling.dem_step_limit(self.r_min, p.rho_p, p.youngs_modulus, p.poisson_ratio, self.h_i)
+
+    @property
+    def dt(self) -> float:
+        """DEM time step: the scene's, or the stable default."""
+        return self.numerics.dt if self.numerics.dt is not None else self.step_limit.default
+
+    @property
+    def regime(self) -> Regime:
+        """Flow regime in the Courrech du Pont phase diagram; dry scenes are free-fall."""
+        if self.fluid is None:
+            return Regime.FREE_FALL
+        f, p = self.fluid, self.particles
+        st = scaling.stokes_number(p.d_p, p.rho_p, f.rho_f, f.mu_f)
+        return scaling.classify(st, scaling.density_ratio(p.rho_p, f.rho_f))
+
+    @property
+    def regime_time(self) -> float:
+        """Macroscopic time scale of the scene's regime (J19 eqs. 10-12)."""
+        p = self.particles
+        rho_f = self.fluid.rho_f if self.fluid else 0.0
+        regime = self.regime
+        if regime is Regime.FREE_FALL:
+            return scaling.t_free_fall(self.h_i, p.rho_p, rho_f)
+        assert self.fluid is not None
+        if regime is Regime.VISCOUS:
+            return scaling.t_viscous(self.h_i, p.d_p, p.rho_p, self.fluid.mu_f)
+        return scaling.t_inertial(self.h_i, p.d_p, p.rho_p, rho_f)
+
+    @property
+    def end_time(self) -> float:
+        if self.numerics.end_time is not None:
+            return self.numerics.end_time
+        return END_TIME_IN_REGIME_TIME[self.regime] * self.regime_time
+
+    @property
+    def n_steps(self) -> int:
+        return math.ceil(self.end_time / self.dt)
+
+    @property
+    def output_every(self) -> int:
+        """DEM steps between two output frames: a whole number of coupling intervals,
+        so that particle dumps and CFD time directories are written together."""
+        interval = self.numerics.coupling_interval
+        return max(interval, self.n_steps // self.numerics.n_frames // interval * interval)
+
+    def replace(self, **sections: Any) -> Scene:
+        """A copy with whole sections or their fields replaced, e.g. replace(particles={"d_p": 2e-3})."""
+        changes: dict[str, Any] = {}
+        for key, value in sections.items():
+            current = getattr(self, key)
+            if isinstance(value, dict) and dataclasses.is_dataclass(current):
+                changes[key] = dataclasses.replace(current, **value)
+            else:
+                changes[key] = value
+        return dataclasses.replace(self, **changes)
+
+    # --- TOML ---
+    def to_dict(self) -> dict[str, Any]:
+        """Plain nested dict (None values omitted, as TOML has no null)."""
+        return _drop_none(dataclasses.asdict(self))
+
+    def to_toml(self) -> str:
+        return tomli_w.dumps(self.to_dict())
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Scene:
+        sections = {"column": Column, "domain": Domain, "particles": Particles, "numerics": Numerics}
+        known = {"name", "fluid", *sections}
+        unknown = set(data) - known
+        if unknown:
+            raise SceneError(f"unknown scene section(s) {sorted(unknown)}; expected {sorted(known)}")
+        kwargs: dict[str, Any] = {"name": data.get("name", "custom")}
+        for key, kind in sections.items():
+            kwargs[key] = _section(kind, key, data.get(key, {}))
+        kwargs["fluid"] = _section(Fluid, "fluid", data["fluid"]) if "fluid" in data else None
+        return cls(**kwargs)
+
+    @classmethod
+    def load(cls, path: Path) -> Scene:
+        with open(path, "rb") as stream:
+            return cls.from_dict(tomllib.load(stream))
+
+
+def _section(kind: type, name: str, values: dict[str, Any]) -> Any:
+    names = {f.name for f in dataclasses.fields(kind)}
+    unknown = set(values) - names
+    if unknown:
+        raise SceneError(f"unknown field(s) {sorted(unknown)} in [{name}]; expected {sorted(names)}")
+    return kind(**values)
+
+
+def _drop_none(data: dict[str, Any]) -> dict[str, Any]:
+    return {k: _drop_none(v) if isinstance(v, dict) else v for k, v in data.items() if v is not None}
+
+
+# --- validation ---------------------------------------------------------------
+
+
+def _require(condition: bool, field_name: str, value: object, limit: str) -> None:
+    if not condition:
+        raise SceneError(f"{field_name} = {value!r}: {limit}")
+
+
+def validate(scene: Scene) -> None:
+    """Raise SceneError for the first invalid field of a scene."""
+    c, d, p, n = scene.column, scene.domain, scene.particles, scene.numerics
+    for section, obj in (("column", c), ("domain", d), ("particles", p)):
+        for f in dataclasses.fields(obj):
+            value = getattr(obj, f.name)
+            if f.name != "sigma_d":
+                _require(value > 0, f"{section}.{f.name}", value, "must be > 0")
+    _require(0 <= p.sigma_d < 0.4, "particles.sigma_d", p.sigma_d, "must be in [0, 0.4)")
+    _require(p.poisson_ratio < 0.5, "particles.poisson_ratio", p.poisson_ratio, "must be < 0.5")
+    _require(p.restitution <= 1, "particles.restitution", p.restitution, "must be in (0, 1]")
+    if scene.fluid is not None:
+        f = scene.fluid
+        _require(f.rho_f > 0, "fluid.rho_f", f.rho_f, "must be > 0")
+        _require(f.mu_f > 0, "fluid.mu_f", f.mu_f, "must be > 0 for a scene with a fluid")
+        _require(
+            f.rho_f < p.rho_p, "fluid.rho_f", f.rho_f, f"must be < particles.rho_p = {p.rho_p!r} (grains must sink)"
+        )
+    # The column, and the pour that builds it, must fit inside the box.
+    _require(c.l_i < d.L, "column.l_i", c.l_i, f"must be < domain.L = {d.L!r} (column longer than the box)")
+    _require(
+        c.h_i * POUR_HEIGHT_FACTOR <= d.H,
+        "column.h_i",
+        c.h_i,
+        f"must be <= domain.H / {POUR_HEIGHT_FACTOR} = {d.H / POUR_HEIGHT_FACTOR:.4g} "
+        f"(the pour that builds the column needs {POUR_HEIGHT_FACTOR} h_i of height)",
+    )
+    _require(d.W >= 3 * (1 + 2 * p.sigma_d), "domain.W", d.W, "must hold at least 3 of the largest particles")
+    _require(float(d.W).is_integer(), "domain.W", d.W, "must be a whole number of base diameters (periodic width)")
+    for name in ("L", "H", "W"):
+        cells = getattr(d, name) / n.cell_size
+        _require(
+            abs(cells - round(cells)) < 1e-9,
+            f"domain.{name}",
+            getattr(d, name),
+            f"must be a whole multiple of numerics.cell_size = {n.cell_size!r}",
+        )
+    _require(n.cell_size > 0, "numerics.cell_size", n.cell_size, "must be > 0")
+    _require(n.coupling_interval >= 1, "numerics.coupling_interval", n.coupling_interval, "must be >= 1")
+    _require(n.n_frames >= 2, "numerics.n_frames", n.n_frames, "must be >= 2")
+    _require(n.n_procs >= 1, "numerics.n_procs", n.n_procs, "must be >= 1")
+    _require(n.seed > 0, "numerics.seed", n.seed, "must be a positive integer")
+    if n.end_time is not None:
+        _require(n.end_time > 0, "numerics.end_time", n.end_time, "must be > 0")
+    if n.dt is not None:
+        _require(n.dt > 0, "numerics.dt", n.dt, "must be > 0")
+        limit = scene.step_limit
+        _require(
+            n.dt <= limit.limit,
+            "numerics.dt",
+            n.dt,
+            f"exceeds the DEM stability limit {limit.limit:.3g} s ({limit.governed_by})",
+        )
+
+
+#: Height of the pour region in units of h_i: particles are inserted loosely
+#: (solid fraction ~0.35) and settle to ~0.56 before the column is trimmed at h_i.
+POUR_HEIGHT_FACTOR = 2.0

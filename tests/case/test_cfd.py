@@ -1,0 +1,504 @@
+"""CFD case rendering for cfdemSolverPiso, checked with the real OpenFOAM v1912 tools.
+
+Every rendered dictionary is parsed by foamDictionary, the mesh is built by
+blockMesh and checked by checkMesh, the decomposition by decomposePar. What
+cfdemSolverPiso itself reads (it cannot be installed here) is encoded as data
+below, from /work/shared/reference/cfdemcoupling-facts.md ("facts").
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from cfdem_collapse.case import cfd as cfd_case
+from cfdem_collapse.case.cfd import cfd_context, render_cfd
+from cfdem_collapse.run.solver_env import foam_env, run_foam
+from cfdem_collapse.scene import presets
+from cfdem_collapse.scene.definition import Fluid, Scene
+
+RESOLUTION = 10
+FLUID_PRESETS = [(regime, size) for regime in ("inertial", "viscous") for size in ("L", "M", "S")]
+
+# --- what cfdemSolverPiso reads (data, from the facts file) -------------------
+
+#: Top-level couplingProperties keys read with lookup() (M rows of facts section 2.1).
+MANDATORY_TOP_LEVEL = (
+    "modelType",
+    "couplingInterval",
+    "voidFractionModel",
+    "locateModel",
+    "meshMotionModel",
+    "IOModel",
+    "probeModel",
+    "dataExchangeModel",
+    "averagingModel",
+    "clockModel",
+    "smoothingModel",
+    "forceModels",
+    "momCoupleModels",
+    "turbulenceModelType",
+)
+#: Allowed words of the selector keys (facts section 2.1).
+ALLOWED_VALUES = {
+    "modelType": {"A", "B", "Bfull", "none"},
+    "voidFractionModel": {"divided", "centre", "bigParticle", "Gauss", "IB", "trilinear", "noVoidFraction"},
+    "locateModel": {"engine", "engineIB", "standard"},
+    "meshMotionModel": {"noMeshMotion"},
+    "IOModel": {"basicIO", "sophIO", "trackIO", "off"},
+    "probeModel": {"off", "particleProbe"},
+    "dataExchangeModel": {"twoWayMPI", "twoWayFiles", "oneWayVTK", "noDataExchange"},
+    "averagingModel": {"dense", "dilute"},
+    "clockModel": {"off", "standardClock"},
+    "smoothingModel": {"off", "constDiffSmoothing"},
+    "turbulenceModelType": {"turbulenceProperties"},  # OpenFOAM >= 3 (facts 8.10)
+}
+#: Model (a selected value or a force/momCouple model) -> (Props sub-dictionary that
+#: must exist, keys it must hold). Facts 2.1 "Sub-dictionaries that must exist" and
+#: 2.2; Props of dense, basicIO, off and noMeshMotion are not needed. The
+#: virtualMassForce entry is from virtualMassForce.C (phiFieldName is lookup()).
+REQUIRED_PROPS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "twoWayMPI": ("twoWayMPIProps", ("liggghtsPath",)),
+    "engine": ("engineProps", ()),
+    "divided": ("dividedProps", ()),
+    "centre": ("centreProps", ()),
+    "implicitCouple": ("implicitCoupleProps", ()),
+    "DiFeliceDrag": ("DiFeliceDragProps", ()),
+    "KochHillDrag": ("KochHillDragProps", ()),
+    "gradPForce": ("gradPForceProps", ()),
+    "viscForce": ("viscForceProps", ()),
+    "Archimedes": ("ArchimedesProps", ()),
+    "virtualMassForce": ("virtualMassForceProps", ("phiFieldName",)),
+}
+#: Keys that are FatalError wherever they appear in a force model's Props (facts 2.2).
+FATAL_FORCE_KEYS = ("treatExplicit", "treatDEM", "implDEM", "forceSubModel")
+#: Keys that are FatalError in dividedProps (facts 2.2).
+FATAL_DIVIDED_KEYS = ("scaleUpVol", "weight")
+#: Drag models whose implForceDEM decides the DEM force fix (facts 2.2, 3 item 5, 8.5).
+DRAG_MODELS = ("DiFeliceDrag", "KochHillDrag")
+#: liggghtsCommands: the model list is mandatory; each optional Props dict has one
+#: mandatory key when present (facts 5.2).
+LIGGGHTS_COMMAND_PROPS = {"runLiggghts": "preNo", "writeLiggghts": "overwrite"}
+#: Fields cfdemSolverPiso reads as MUST_READ from CFD/0 (facts 1.5), with their dimensions.
+FIELDS = {
+    "U": "[0 1 -1 0 0 0 0]",
+    "p": "[0 2 -2 0 0 0 0]",
+    "voidfraction": "[0 0 0 0 0 0 0]",
+    "Us": "[0 1 -1 0 0 0 0]",
+    "Ksl": "[1 -3 -1 0 0 0 0]",
+    "rho": "[1 -3 0 0 0 0 0]",
+}
+WALLS = ("left", "right", "bottom", "top")
+CYCLICS = ("front", "back")
+
+
+# --- helpers ------------------------------------------------------------------
+
+
+def foam(case: Path, *args: str) -> str:
+    """Run an OpenFOAM utility in `case`; fail the test with its output unless it exits 0."""
+    result = run_foam(list(args), case)
+    assert result.returncode == 0, f"{' '.join(args)} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
+    return result.stdout
+
+
+def value(case: Path, file: str, entry: str) -> str:
+    """foamDictionary's value of `entry` (a/b for sub-dictionaries), at full precision."""
+    return foam(case, "foamDictionary", "-precision", "17", "-entry", entry, "-value", file).strip()
+
+
+def keywords(case: Path, file: str, entry: str | None = None) -> list[str]:
+    scope = [] if entry is None else ["-entry", entry]
+    return foam(case, "foamDictionary", *scope, "-keywords", file).split()
+
+
+def words(text: str) -> list[str]:
+    """The words of an OpenFOAM list value '( a b c )'."""
+    return text.strip().strip("()").split()
+
+
+def unquote(text: str) -> str:
+    return text.strip().strip('"')
+
+
+def dimensions(text: str) -> tuple[int, ...]:
+    """The dimension set '[0 2 -1 0 0 0 0]' at the start of a value, as integers."""
+    match = re.match(r"\s*\[([^\]]*)\]", text)
+    assert match, text
+    return tuple(int(x) for x in match.group(1).split())
+
+
+def vector(text: str) -> tuple[float, ...]:
+    return tuple(float(x) for x in words(text))
+
+
+@pytest.fixture(scope="module", params=FLUID_PRESETS, ids=lambda p: f"{p[0]}-{p[1]}")
+def case(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> tuple[Scene, Path, list[Path]]:
+    """A rendered and meshed case of one fluid preset: (scene, case_dir, rendered paths)."""
+    regime, size = request.param
+    scene = presets.preset(regime, size, RESOLUTION)
+    case_dir = tmp_path_factory.mktemp(f"{regime}-{size}")
+    paths = render_cfd(scene, case_dir)
+    foam(case_dir / "CFD", "blockMesh")
+    return scene, case_dir, paths
+
+
+# --- every dictionary is valid OpenFOAM -----------------------------------------
+
+
+def test_every_rendered_dictionary_parses(case: tuple[Scene, Path, list[Path]]) -> None:
+    scene, case_dir, paths = case
+    cfd = case_dir / "CFD"
+    dictionaries = [p for p in paths if cfd in p.parents]
+    expected = {f"0/{f}" for f in FIELDS} | {
+        "system/blockMeshDict",
+        "system/controlDict",
+        "system/fvSchemes",
+        "system/fvSolution",
+        "system/decomposeParDict",
+        "constant/couplingProperties",
+        "constant/liggghtsCommands",
+        "constant/transportProperties",
+        "constant/g",
+        "constant/turbulenceProperties",
+    }
+    assert {str(p.relative_to(cfd)) for p in dictionaries} == expected
+    for path in dictionaries:
+        out = foam(cfd, "foamDictionary", str(path.relative_to(cfd)))
+        # the header object name is the file name, as OpenFOAM's IOobject requires
+        assert re.search(rf"object\s+{re.escape(path.name)};", out), path
+
+
+def test_scripts_are_executable_bash(case: tuple[Scene, Path, list[Path]]) -> None:
+    _, case_dir, paths = case
+    for name in ("Allrun", "Allrun.parallel"):
+        script = case_dir / name
+        assert script in paths and os.access(script, os.X_OK)
+        assert subprocess.run(["bash", "-n", str(script)], check=False).returncode == 0
+        text = script.read_text()
+        assert "set -euo pipefail" in text
+        for forbidden in ("cleanCFDEMcase", "rm ", "-force", "read "):
+            assert forbidden not in text, f"{name} contains {forbidden!r}"
+    parallel = (case_dir / "Allrun.parallel").read_text()
+    n = case[0].numerics.n_procs
+    steps = [
+        "(cd CFD && blockMesh)",
+        "in.liggghts_init",
+        "(cd CFD && decomposePar)",
+        "cfdemSolverPiso -parallel",
+        "(cd CFD && reconstructPar",
+    ]
+    assert f"MPIRUN=(mpirun -np {n})" in parallel
+    positions = [parallel.index(step) for step in steps]
+    assert positions == sorted(positions), "Allrun.parallel runs its steps out of order"
+
+
+# --- time stepping ----------------------------------------------------------------
+
+
+def test_control_dict_time_stepping(case: tuple[Scene, Path, list[Path]]) -> None:
+    scene, case_dir, _ = case
+    cfd = case_dir / "CFD"
+    n = scene.numerics.coupling_interval
+    delta_t = float(value(cfd, "system/controlDict", "deltaT"))
+    # Δt_CFD = couplingInterval Δt_DEM exactly (facts 5.3: otherwise FatalError or sub-stepping)
+    assert delta_t == n * scene.dt
+    assert int(value(cfd, "constant/couplingProperties", "couplingInterval")) == n
+    assert value(cfd, "system/controlDict", "application") == "cfdemSolverPiso"
+    assert value(cfd, "system/controlDict", "adjustTimeStep") == "no"  # facts 1.4
+    # a whole number of CFD steps, covering the scene's end time by less than one frame
+    end_time = float(value(cfd, "system/controlDict", "endTime"))
+    steps = end_time / delta_t
+    assert abs(steps - round(steps)) < 1e-6
+    assert value(cfd, "system/controlDict", "writeControl") == "timeStep"
+    write_steps = int(value(cfd, "system/controlDict", "writeInterval"))
+    assert round(steps) % write_steps == 0  # the final state is written
+    frame = write_steps * delta_t
+    assert scene.end_time <= end_time + 1e-12 < scene.end_time + frame
+    # frames as close as CFD steps allow to the scene's output_every DEM steps
+    assert abs(write_steps * n - scene.output_every) <= n / 2
+    ctx = cfd_context(scene)
+    assert ctx["write_every_dem_steps"] == write_steps * n and ctx["n_dem_steps"] == round(steps) * n
+
+
+# --- couplingProperties -------------------------------------------------------------
+
+
+def test_coupling_properties_mandatory_keywords(case: tuple[Scene, Path, list[Path]]) -> None:
+    scene, case_dir, _ = case
+    cfd, file = case_dir / "CFD", "constant/couplingProperties"
+    top = keywords(cfd, file)
+    missing = [k for k in MANDATORY_TOP_LEVEL if k not in top]
+    assert not missing, f"mandatory keys missing: {missing}"
+    for key, allowed in ALLOWED_VALUES.items():
+        assert value(cfd, file, key) in allowed, key
+    force_models = words(value(cfd, file, "forceModels"))
+    mom_couple = words(value(cfd, file, "momCoupleModels"))
+    assert "explicitCouple" not in mom_couple and "implicitCouple" in mom_couple  # facts 1.2
+    selected = [value(cfd, file, k) for k in ("voidFractionModel", "locateModel", "dataExchangeModel")]
+    for model in selected + force_models + mom_couple:
+        assert model in REQUIRED_PROPS, f"no mandatory-key data for {model}"
+        props, required = REQUIRED_PROPS[model]
+        assert props in top, f"{props} missing for {model}"
+        present = keywords(cfd, file, props)
+        assert all(k in present for k in required), f"{props} lacks {set(required) - set(present)}"
+        if model in force_models:
+            assert not set(FATAL_FORCE_KEYS) & set(present), f"{props} uses an obsolete (fatal) key"
+    assert not set(FATAL_DIVIDED_KEYS) & set(keywords(cfd, file, "dividedProps"))
+    # the DEM script path, relative to CFD/, points at the case's DEM/in.liggghts_run
+    liggghts = unquote(value(cfd, file, "twoWayMPIProps/liggghtsPath"))
+    assert (cfd / liggghts).resolve() == (case_dir / "DEM" / "in.liggghts_run").resolve()
+    # every model of physics.select_physics is there, each with its reason as a comment
+    text = (cfd / file).read_text()
+    for model in cfd_case.force_models(scene):
+        assert model.name in force_models
+        assert re.search(rf"^\s*{model.name}\s*// .*{re.escape(model.reason[:30])}", text, re.M), model.name
+
+
+def test_coupling_pairing_rules(case: tuple[Scene, Path, list[Path]]) -> None:
+    scene, case_dir, _ = case
+    cfd, file = case_dir / "CFD", "constant/couplingProperties"
+    ctx = cfd_context(scene)
+    model_type = value(cfd, file, "modelType").strip('"')
+    force_models = words(value(cfd, file, "forceModels"))
+    # facts 1.4: A needs gradPForce and viscForce, B forbids them; Bfull cannot run in cfdemSolverPiso
+    assert model_type in {"A", "B"}
+    has_gradp_visc = {"gradPForce", "viscForce"} <= set(force_models)
+    assert has_gradp_visc if model_type == "A" else not ({"gradPForce", "viscForce"} & set(force_models))
+    # p excludes the hydrostatic part (no gravity in the fluid): buoyancy needs Archimedes (facts 1.2)
+    assert "Archimedes" in force_models
+    assert vector(value(cfd, "constant/g", "value")) == (0.0, -9.81, 0.0)
+    # exactly one drag model, implicit on the CFD side (explicit is fatal, facts 8.9)
+    drags = [m for m in force_models if m in DRAG_MODELS]
+    assert len(drags) == 1
+    props = f"{drags[0]}Props"
+    assert value(cfd, file, f"{props}/treatForceExplicit") in {"false", "off", "no"}
+    # implForceDEM true <=> the DEM must use couple/cfd/force/implicit (facts 8.5)
+    impl = value(cfd, file, f"{props}/implForceDEM") in {"true", "on", "yes"}
+    assert impl == ctx["implicit_force"]
+    assert ctx["dem_force_fix"].split()[0] == ("couple/cfd/force/implicit" if impl else "couple/cfd/force")
+    if not impl:  # a frozen drag force is only stable for T_c << tau_p (facts 8.12)
+        assert ctx["coupling_to_response_time"] <= ctx["max_coupling_to_response_time"]
+    # divided alphaMin: accepted range [0.01, 1] (facts 2.2) and below the voidfraction of a
+    # random close packing (1 - 0.64), so it never clips a real packing
+    alpha_min = float(value(cfd, file, "dividedProps/alphaMin"))
+    assert 0.01 <= alpha_min <= 1.0 and alpha_min < 1.0 - 0.64
+    # cells hold several particle volumes (facts 5.3 checkCouplingInterval, 8.2)
+    assert ctx["cell_to_particle_volume"] >= ctx["min_cell_to_particle_volume"]
+
+
+def test_liggghts_commands(case: tuple[Scene, Path, list[Path]]) -> None:
+    _, case_dir, _ = case
+    cfd, file = case_dir / "CFD", "constant/liggghtsCommands"
+    present = keywords(cfd, file)
+    models = words(value(cfd, file, "liggghtsCommandModels"))
+    assert "runLiggghts" in models  # without it the DEM never advances
+    for model, key in LIGGGHTS_COMMAND_PROPS.items():
+        if f"{model}Props" in present:
+            assert key in keywords(cfd, file, f"{model}Props")
+    if "writeLiggghtsProps" in present:
+        assert "writeLast" not in keywords(cfd, file, "writeLiggghtsProps")  # fatal old key
+        # the restart directory must exist when the solver writes: Allrun creates it
+        path = unquote(value(cfd, file, "writeLiggghtsProps/path"))
+        assert f"mkdir -p logs {Path(path).relative_to('..')}" in (case_dir / "Allrun.parallel").read_text()
+
+
+def test_fluid_properties(case: tuple[Scene, Path, list[Path]]) -> None:
+    scene, case_dir, _ = case
+    cfd = case_dir / "CFD"
+    assert scene.fluid is not None
+    assert value(cfd, "constant/transportProperties", "transportModel") == "Newtonian"
+    nu = value(cfd, "constant/transportProperties", "nu")
+    assert dimensions(nu) == (0, 2, -1, 0, 0, 0, 0)
+    assert float(nu.split()[-1]) == pytest.approx(scene.fluid.mu_f / scene.fluid.rho_f, rel=1e-14)
+    assert value(cfd, "constant/turbulenceProperties", "simulationType") == "laminar"
+    assert float(value(cfd, "0/rho", "internalField").split()[-1]) == scene.fluid.rho_f
+    # a fluid at rest with no particles yet
+    assert value(cfd, "0/voidfraction", "internalField") == "uniform 1"
+    u = value(cfd, "0/U", "internalField")
+    assert u.split()[0] == "uniform" and vector(u.removeprefix("uniform")) == (0.0, 0.0, 0.0)
+
+
+def test_schemes_and_solution(case: tuple[Scene, Path, list[Path]]) -> None:
+    _, case_dir, _ = case
+    cfd = case_dir / "CFD"
+    # fluxRequired p is mandatory: the solver never calls setFluxRequired (facts 1.3)
+    assert "p" in keywords(cfd, "system/fvSchemes", "fluxRequired")
+    solvers = keywords(cfd, "system/fvSolution", "solvers")
+    assert {"p", "pFinal", "U"} <= set(solvers)
+    piso = keywords(cfd, "system/fvSolution", "PISO")
+    assert {"nCorrectors", "nNonOrthogonalCorrectors", "pRefCell", "pRefValue"} <= set(piso)
+    assert int(value(cfd, "system/fvSolution", "PISO/nCorrectors")) >= 2
+
+
+# --- mesh and boundary conditions ------------------------------------------------------
+
+
+def test_mesh_is_the_scene_box(case: tuple[Scene, Path, list[Path]]) -> None:
+    scene, case_dir, _ = case
+    cfd = case_dir / "CFD"
+    ctx = cfd_context(scene)
+    nx, ny, nz = ctx["nx"], ctx["ny"], ctx["nz"]
+    d = scene.domain
+    assert (nx, ny, nz) == tuple(round(x / scene.numerics.cell_size) for x in (d.L, d.H, d.W))
+    out = foam(cfd, "checkMesh")
+    assert "Mesh OK." in out
+    assert int(re.search(r"^\s*cells:\s+(\d+)", out, re.M).group(1)) == nx * ny * nz
+    box = re.search(r"Overall domain bounding box \(([^)]*)\) \(([^)]*)\)", out)
+    assert vector(box.group(1)) == pytest.approx((0, 0, 0), abs=1e-15)
+    assert vector(box.group(2)) == pytest.approx(scene.size, rel=1e-12)
+    faces = {m.group(1): int(m.group(2)) for m in re.finditer(r"^\s+(\w+)\s+(\d+)\s+\d+\s+ok", out, re.M)}
+    assert faces == {
+        "left": ny * nz,
+        "right": ny * nz,
+        "bottom": nx * nz,
+        "top": nx * nz,
+        "front": nx * ny,
+        "back": nx * ny,
+    }
+    boundary = (cfd / "constant/polyMesh/boundary").read_text()
+    for patch in WALLS:
+        assert re.search(rf"{patch}\s*\{{\s*type\s+wall;", boundary), patch
+    for patch, partner in (("front", "back"), ("back", "front")):
+        block = re.search(rf"\n\s*{patch}\s*\{{([^}}]*)\}}", boundary).group(1)
+        assert re.search(r"type\s+cyclic;", block) and re.search(rf"neighbourPatch\s+{partner};", block)
+
+
+def test_fields_have_consistent_boundary_conditions(case: tuple[Scene, Path, list[Path]]) -> None:
+    _, case_dir, _ = case
+    cfd = case_dir / "CFD"
+    for field, dims in FIELDS.items():
+        path = f"0/{field}"
+        assert dimensions(value(cfd, path, "dimensions")) == dimensions(dims), field
+        assert set(keywords(cfd, path, "boundaryField")) == set(WALLS + CYCLICS), field
+        for patch in CYCLICS:
+            assert value(cfd, path, f"boundaryField/{patch}/type") == "cyclic"
+        for patch in WALLS:
+            kind = value(cfd, path, f"boundaryField/{patch}/type")
+            expected = {"U": {"noSlip"}, "p": {"fixedFluxPressure", "zeroGradient"}}.get(field, {"zeroGradient"})
+            assert kind in expected, f"{field} on {patch}: {kind}"
+
+
+# --- parallel decomposition ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("n_procs", [1, 2, 4])
+def test_decomposition_matches_processor_grid(tmp_path: Path, n_procs: int) -> None:
+    scene = presets.preset("inertial", "M", RESOLUTION).replace(numerics={"n_procs": n_procs})
+    render_cfd(scene, tmp_path)
+    cfd = tmp_path / "CFD"
+    ctx = cfd_context(scene)
+    grid = ctx["processor_grid"]
+    assert math.prod(grid) == n_procs
+    assert int(value(cfd, "system/decomposeParDict", "numberOfSubdomains")) == math.prod(grid)
+    assert tuple(int(x) for x in words(value(cfd, "system/decomposeParDict", "simpleCoeffs/n"))) == grid
+    assert ctx["processors"] == " ".join(map(str, grid))  # the LIGGGHTS processors command
+    assert all(g <= c for g, c in zip(grid, (ctx["nx"], ctx["ny"], ctx["nz"])))  # no empty subdomain
+    if n_procs == 2:
+        foam(cfd, "blockMesh")
+        out = foam(cfd, "decomposePar")
+        cells = [int(c) for c in re.findall(r"Number of cells = (\d+)", out)]
+        assert len(cells) == 2 and sum(cells) == ctx["n_cells"] and min(cells) > 0
+        assert (cfd / "processor0").is_dir() and (cfd / "processor1").is_dir()
+
+
+def test_processor_grid_refuses_empty_subdomains() -> None:
+    with pytest.raises(cfd_case.CfdCaseError, match="only 5 cells along x"):
+        cfd_case.processor_grid(7 * 5 * 3, (5, 5, 5))
+    assert cfd_case.processor_grid(2, (25, 14, 5)) == (2, 1, 1)  # splits the long x first
+
+
+# --- behaviour of rendering and of the scripts --------------------------------------
+
+
+def test_dry_scene_has_no_cfd(tmp_path: Path) -> None:
+    scene = presets.preset("free-fall", "M")
+    assert scene.fluid is None
+    assert render_cfd(scene, tmp_path) == []
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(cfd_case.CfdCaseError, match="no CFD"):
+        cfd_context(scene)
+
+
+def test_render_refuses_to_overwrite(tmp_path: Path) -> None:
+    im = presets.preset("inertial", "M", RESOLUTION)
+    first = render_cfd(im, tmp_path)
+    snapshot = {p: p.read_text() for p in first}
+    assert render_cfd(im, tmp_path) == first  # same scene: a no-op
+    assert {p: p.read_text() for p in first} == snapshot
+    vm = presets.preset("viscous", "M", RESOLUTION)  # differs in nu, times, reasons
+    with pytest.raises(FileExistsError):
+        render_cfd(vm, tmp_path)
+    assert {p: p.read_text() for p in first} == snapshot  # nothing was touched
+
+
+def test_virtual_mass_scene(tmp_path: Path) -> None:
+    """Light grains (added mass 0.5 rho_f / rho_p > 0.25) get virtualMassForce, with its mandatory keys."""
+    scene = presets.preset("inertial", "M", RESOLUTION).replace(particles={"rho_p": 1500.0})
+    ctx = cfd_context(scene)
+    assert "virtualMassForce" in ctx["force_model_names"] and ctx["virtual_mass"]
+    render_cfd(scene, tmp_path)
+    cfd, file = tmp_path / "CFD", "constant/couplingProperties"
+    assert "virtualMassForce" in words(value(cfd, file, "forceModels"))
+    present = keywords(cfd, file, "virtualMassForceProps")
+    assert set(REQUIRED_PROPS["virtualMassForce"][1]) <= set(present)
+    # explicit force: must go to the DEM only, or readSwitches aborts (no explicitCouple)
+    assert value(cfd, file, "virtualMassForceProps/treatForceDEM") == "true"
+    assert value(cfd, file, "virtualMassForceProps/splitUrelCalculation") == "true"
+
+
+def test_lift_scene_warns_and_runs_without_lift(tmp_path: Path) -> None:
+    """Large grains in water (Re ~ 56 > 50): lift would matter, but MeiLift cannot run in cfdemSolverPiso."""
+    scene = presets.preset("inertial", "L", RESOLUTION).replace(fluid=Fluid(rho_f=1000.0, mu_f=1e-3))
+    render_cfd(scene, tmp_path)
+    cfd, file = tmp_path / "CFD", "constant/couplingProperties"
+    assert "MeiLift" not in words(value(cfd, file, "forceModels"))
+    assert "WARNING" in (cfd / file).read_text()
+
+
+def test_openfoam_needs_only_wm_project_dir(tmp_path: Path) -> None:
+    render_cfd(presets.preset("viscous", "S", RESOLUTION), tmp_path)
+    cfd = tmp_path / "CFD"
+    bare = {k: v for k, v in os.environ.items() if not k.startswith(("WM_", "FOAM_"))}
+    bare["PWD"] = str(cfd.resolve())
+    cmd = ["foamDictionary", "-entry", "application", "-value", "system/controlDict"]
+    without = subprocess.run(cmd, cwd=cfd, env=bare, capture_output=True, text=True, check=False)
+    assert without.returncode != 0 and "controlDict" in without.stderr + without.stdout
+    env = foam_env(bare)
+    with_env = subprocess.run(cmd, cwd=cfd, env=env, capture_output=True, text=True, check=False)
+    assert with_env.returncode == 0 and with_env.stdout.strip() == "cfdemSolverPiso"
+
+
+@pytest.mark.parametrize("n_procs", [1, 2])
+def test_allrun_meshes_then_refuses_to_rerun(tmp_path: Path, n_procs: int) -> None:
+    """Allrun builds the mesh in a bare environment, skips a done packing and never reruns the solver."""
+    scene = presets.preset("viscous", "M", RESOLUTION).replace(numerics={"n_procs": n_procs})
+    render_cfd(scene, tmp_path)
+    (tmp_path / "DEM/post").mkdir(parents=True)
+    (tmp_path / "DEM/post/packing.restart").write_text("stands for a finished packing run\n")
+    (tmp_path / "logs").mkdir()
+    (tmp_path / "logs/cfdemSolverPiso.log").write_text("stands for a previous coupled run\n")
+    bare = {k: v for k, v in os.environ.items() if not k.startswith(("WM_", "FOAM_"))}
+    result = subprocess.run(
+        ["./Allrun"],
+        cwd=tmp_path,
+        env=bare,
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert result.returncode == 1, result.stdout + result.stderr
+    assert "refusing" in result.stderr
+    assert (tmp_path / "CFD/constant/polyMesh/points").is_file()
+    assert "Mesh OK." in (tmp_path / "logs/checkMesh.log").read_text()
+    assert (tmp_path / "logs/cfdemSolverPiso.log").read_text() == "stands for a previous coupled run\n"
+    assert (tmp_path / "DEM/post/packing.restart").read_text() == "stands for a finished packing run\n"
+    assert (tmp_path / "DEM/post/restart").is_dir()  # writeLiggghts' path must exist
+    assert not (tmp_path / "CFD/processor0").exists()  # refused before decomposing

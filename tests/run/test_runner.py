@@ -1,0 +1,127 @@
+"""`collapse run` behaviour on the real LIGGGHTS: errors, interruption, resume, --force, --dry-run."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from cfdem_collapse.case.render import DUMP_DIR, render_case
+from cfdem_collapse.cli import app
+from cfdem_collapse.output.dumps import read_frames
+from cfdem_collapse.run.runner import RESTART_DIR
+from cfdem_collapse.scene import presets
+
+
+def tiny_scene():
+    """A small, soft, short dry scene: behaviour tests, not physics (E is 100x below FM's)."""
+    return presets.preset("free-fall", "M", 6).replace(
+        name="tiny", particles={"youngs_modulus": 2.5e6}, numerics={"end_time": 0.06, "n_frames": 12}
+    )
+
+
+def collapse(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    exe = Path(sys.executable).with_name("collapse")
+    return subprocess.run([str(exe), *args], capture_output=True, text=True, env=env, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def packed(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny case with its packing done (shared by the tests that copy it)."""
+    case = tmp_path_factory.mktemp("runner") / "tiny"
+    render_case(tiny_scene(), case)
+    result = collapse("run", str(case))
+    assert result.returncode == 0, result.stderr
+    return case
+
+
+def copy_case(src: Path, dst: Path) -> Path:
+    """The case with its scene, scripts and packing only (a fresh, not yet released case)."""
+    render_case(tiny_scene(), dst)
+    (dst / "DEM/post").mkdir(parents=True)
+    (dst / "DEM/post/packing.restart").write_bytes((src / "DEM/post/packing.restart").read_bytes())
+    return dst
+
+
+def test_missing_solver_is_named(tmp_path: Path) -> None:
+    case = tmp_path / "c"
+    render_case(tiny_scene(), case)
+    env = dict(os.environ, PATH=str(Path(sys.executable).parent))
+    result = collapse("run", str(case), env=env)
+    assert result.returncode != 0
+    assert "liggghts not found on PATH" in result.stderr and "apt-get install liggghts" in result.stderr
+
+
+def test_failing_solver_keeps_outputs(packed: Path, tmp_path: Path) -> None:
+    case = copy_case(packed, tmp_path / "broken")
+    script = case / "DEM/in.liggghts_run"
+    script.write_text(script.read_text().replace("\nrun ", "\nrun_not_a_command ", 1))
+    result = collapse("run", str(case))
+    assert result.returncode != 0
+    assert "release failed" in result.stderr and "logs/release.log" in result.stderr
+    manifest = json.loads((case / "manifest.json").read_text())
+    assert manifest["status"] == "failed" and manifest["commands"][-1]["exit_status"] != 0
+    assert (case / "logs/release.log").stat().st_size > 0
+    assert "run_not_a_command" in script.read_text()  # what the user wrote is kept
+
+
+def test_interrupt_then_resume(packed: Path, tmp_path: Path) -> None:
+    case = copy_case(packed, tmp_path / "interrupted")
+    exe = Path(sys.executable).with_name("collapse")
+    process = subprocess.Popen([str(exe), "run", str(case)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    while not list((case / RESTART_DIR).glob("run.*.restart")) and time.time() < deadline:
+        time.sleep(0.2)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode != 0
+    assert "interrupted" in stderr and "--resume" in stderr
+    manifest = json.loads((case / "manifest.json").read_text())
+    assert manifest["status"] == "interrupted"
+    frames_before = len(list((case / DUMP_DIR).glob("dump*")))
+
+    again = collapse("run", str(case))
+    assert again.returncode != 0 and "--resume" in again.stderr
+
+    resumed = collapse("run", str(case), "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    steps = [frame.step for frame in read_frames(case / DUMP_DIR)]
+    scene = tiny_scene()
+    assert steps[-1] == scene.n_steps - scene.n_steps % scene.output_every
+    assert steps == sorted(set(steps)) and len(steps) >= frames_before
+    assert json.loads((case / "manifest.json").read_text())["status"] == "finished"
+
+
+def test_force_archives_previous_results(packed: Path) -> None:
+    before = sorted(p.name for p in (packed / DUMP_DIR).glob("dump*"))
+    result = collapse("run", str(packed), "--force")
+    assert result.returncode == 0, result.stderr
+    archives = list((packed / "archive").iterdir())
+    assert len(archives) == 1
+    assert sorted(p.name for p in (archives[0] / DUMP_DIR).glob("dump*")) == before
+    assert json.loads((archives[0] / "manifest.json").read_text())["status"] == "finished"
+
+
+def test_dry_run_prints_commands(tmp_path: Path) -> None:
+    case = tmp_path / "d"
+    result = CliRunner().invoke(
+        app, ["run", "--scene", str(_scene_file(tmp_path)), "--out", str(case), "--dry-run", "--np", "2"]
+    )
+    assert result.exit_code == 0, result.output
+    assert "engine: liggghts" in result.output
+    assert "mpirun -np 2" in result.output and "-in in.liggghts_init" in result.output
+    assert "-in in.liggghts_run" in result.output
+    assert not (case / "manifest.json").exists()
+
+
+def _scene_file(tmp_path: Path) -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text(tiny_scene().to_toml())
+    return path
