@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cfdem_collapse.case.cfd import cfd_context
+from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.case.render import render_case
 from cfdem_collapse.scene import presets
 
@@ -38,8 +38,8 @@ def collapse_run(case: Path, *extra: str) -> None:
 
 def measure(resolution: int, cfd_steps: int, root: Path) -> dict[str, float]:
     scene = presets.preset("inertial", "M", resolution)
-    ctx = cfd_context(scene)
-    scene = scene.replace(numerics={"end_time": cfd_steps * ctx["dt"], "n_frames": 2})
+    ctx = cfd_plan(scene)
+    scene = scene.replace(numerics={"end_time": cfd_steps * ctx.dt, "n_frames": 2})
     coupled, dry = root / f"IM-r{resolution}", root / f"IM-r{resolution}-dry"
     render_case(scene, coupled)
     render_case(scene.replace(name=f"{scene.name}-dry", fluid=None), dry)
@@ -56,7 +56,7 @@ def measure(resolution: int, cfd_steps: int, root: Path) -> dict[str, float]:
     return {
         "resolution": resolution,
         "grains": grains,
-        "cells": ctx["n_cells"],
+        "cells": ctx.n_cells,
         "coupled_s": coupled_s,
         "dem_s": dem_s,
         "ratio": coupled_s / dem_s,

@@ -1,36 +1,96 @@
-"""`collapse`: the command line, a thin layer over the library modules."""
+"""`collapse`: the command line, a thin layer over the library modules.
+
+Every expected failure is a CollapseError (cfdem_collapse.errors); the
+command group catches it, and click's usage errors (an option out of range, a
+choice not in its Enum), in one place and prints one line `error: ...` with
+exit status 2, no traceback. A command that is refused writes nothing.
+"""
 
 from __future__ import annotations
 
 import json
+from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
+from typer.core import TyperGroup
 
-from cfdem_collapse.case.render import render_case
-from cfdem_collapse.run.runner import RunError, choose_engine, engine_commands, load_case, run_case
+from cfdem_collapse import __version__
+from cfdem_collapse.case.render import case_files, render_case
+from cfdem_collapse.errors import CollapseError, RunError, SceneError
+from cfdem_collapse.run.runner import Engine, choose_engine, engine_commands, load_case, run_case
 from cfdem_collapse.scene import presets, summary
-from cfdem_collapse.scene.definition import Fluid, Particles, Scene, SceneError
+from cfdem_collapse.scene.definition import Fluid, Particles, Scene
+from cfdem_collapse.scene.presets import Size
+from cfdem_collapse.scene.scaling import Regime
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
 out = Console(width=140)
 err = Console(stderr=True, soft_wrap=True)
 
-Regime_ = Annotated[str | None, typer.Option("--regime", help="free-fall | inertial | viscous")]
-Size_ = Annotated[str | None, typer.Option("--size", help="L | M | S (d_p = 5, 1, 0.2 mm)")]
-Resolution_ = Annotated[int, typer.Option("--resolution", help=f"h_i / d_p ({presets.PAPER_RESOLUTION} = the paper's)")]
-SceneFile_ = Annotated[Path | None, typer.Option("--scene", help="scene TOML file")]
 
-
-def _fail(error: Exception) -> None:
-    err.print(f"[bold red]error:[/] {error}")
+def fail(message: str, detail: str = "") -> None:
+    """The one way a command ends in error: `error: message` (+ the failed solver's last log lines), status 2."""
+    err.print(f"[bold red]error:[/] {escape(message)}")
+    if detail:
+        err.print(escape(detail.rstrip("\n")), style="dim", highlight=False)
     raise typer.Exit(2)
 
 
-def _scene(regime: str | None, size: str | None, resolution: int, scene_file: Path | None) -> Scene:
+class CollapseGroup(TyperGroup):
+    """The command group: CollapseError and bad option values of any command become `error: ...`, status 2.
+
+    Bad values (out of range, not one of an Enum's choices, a missing option)
+    are typer's BadParameter; other usage errors keep typer's own display.
+    """
+
+    def invoke(self, ctx: Any) -> Any:
+        try:
+            return super().invoke(ctx)
+        except CollapseError as error:
+            fail(str(error), error.tail if isinstance(error, RunError) else "")
+        except typer.BadParameter as error:
+            fail(error.format_message())
+
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__.splitlines()[0], cls=CollapseGroup)
+
+
+class OutputFormat(StrEnum):
+    TABLE = "table"
+    JSON = "json"
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        typer.echo(f"cfdem_collapse {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_print_version, is_eager=True, help="print the version and exit")
+    ] = False,
+) -> None:
+    """Immersed granular column collapses (Jing et al. 2019) with LIGGGHTS, OpenFOAM and CFDEMcoupling."""
+
+
+Regime_ = Annotated[Regime | None, typer.Option("--regime", help="flow regime of the preset (J19 Table 1)")]
+Size_ = Annotated[Size | None, typer.Option("--size", help="L | M | S (d_p = 5, 1, 0.2 mm)")]
+Resolution_ = Annotated[
+    int,
+    typer.Option(
+        "--resolution", min=presets.MIN_RESOLUTION, help=f"h_i / d_p ({presets.PAPER_RESOLUTION} = the paper's)"
+    ),
+]
+SceneFile_ = Annotated[Path | None, typer.Option("--scene", help="scene TOML file")]
+
+
+def _scene(regime: Regime | None, size: Size | None, resolution: int, scene_file: Path | None) -> Scene:
     if scene_file is not None:
         return Scene.load(scene_file)
     if regime is None or size is None:
@@ -54,7 +114,7 @@ def _table(rows: list[summary.Summary], title: str) -> Table:
 
 @app.command()
 def scale(
-    fmt: Annotated[str, typer.Option("--format", help="table | json")] = "table",
+    fmt: Annotated[OutputFormat, typer.Option("--format", help="table or JSON list")] = OutputFormat.TABLE,
     d_p: Annotated[float | None, typer.Option("--d-p", help="particle diameter (m)")] = None,
     mu_f: Annotated[float | None, typer.Option("--mu-f", help="fluid viscosity (Pa s)")] = None,
     rho_f: Annotated[float | None, typer.Option("--rho-f", help="fluid density (kg/m^3)")] = None,
@@ -63,23 +123,18 @@ def scale(
     resolution: Resolution_ = presets.PAPER_RESOLUTION,
 ) -> None:
     """St, r_rho, Re, time scales and regime: Table 1, or a custom scene and its similar scenes."""
-    if fmt not in ("table", "json"):
-        _fail(SceneError(f"--format = {fmt!r}: choose table or json"))
-    try:
-        if d_p is None:
-            rows, title = summary.table1(resolution), f"J19 Table 1 (h_i = {resolution} d_p)"
-        else:
-            fluid = Fluid(rho_f, mu_f) if rho_f is not None and mu_f is not None else None
-            if (rho_f is None) != (mu_f is None):
-                raise SceneError("a custom fluid needs both --rho-f and --mu-f")
-            base = presets.preset("inertial", "M", resolution).replace(
-                name="custom", particles={"d_p": d_p, "rho_p": rho_p, "youngs_modulus": youngs_modulus}, fluid=fluid
-            )
-            rows = [summary.summarize(base)] + [summary.summarize(s) for s in summary.similar_scenes(base)]
-            title = "custom scene, then its similar scenes (mu_f ~ d^1.5, E ~ d; J19 eqs. 16, 23)"
-    except SceneError as error:
-        _fail(error)
-    if fmt == "json":
+    if d_p is None:
+        rows, title = summary.table1(resolution), f"J19 Table 1 (h_i = {resolution} d_p)"
+    else:
+        if (rho_f is None) != (mu_f is None):
+            raise SceneError("a custom fluid needs both --rho-f and --mu-f")
+        fluid = Fluid(rho_f, mu_f) if rho_f is not None and mu_f is not None else None
+        base = presets.preset(Regime.INERTIAL, Size.M, resolution).replace(
+            name="custom", particles={"d_p": d_p, "rho_p": rho_p, "youngs_modulus": youngs_modulus}, fluid=fluid
+        )
+        rows = [summary.summarize(base)] + [summary.summarize(s) for s in summary.similar_scenes(base)]
+        title = "custom scene, then its similar scenes (mu_f ~ d^1.5, E ~ d; J19 eqs. 16, 23)"
+    if fmt is OutputFormat.JSON:
         print(json.dumps([r.as_dict() for r in rows], indent=2))
         return
     out.print(_table(rows, title))
@@ -99,11 +154,8 @@ def render(
     scene_file: SceneFile_ = None,
 ) -> None:
     """Render a case folder (scene.toml, DEM/, CFD/ where the scene needs the fluid)."""
-    try:
-        scene = _scene(regime, size, resolution, scene_file)
-        plan = render_case(scene, out_dir)
-    except (SceneError, FileExistsError) as error:
-        _fail(error)
+    scene = _scene(regime, size, resolution, scene_file)
+    plan = render_case(scene, out_dir)
     out.print(f"rendered {scene.name} into {out_dir}: {plan.reason}")
     for model in plan.models:
         out.print(f"  {model.name}: {model.reason}")
@@ -117,45 +169,45 @@ def run(
     resolution: Resolution_ = presets.DEFAULT_RESOLUTION,
     scene_file: SceneFile_ = None,
     out_dir: Annotated[Path | None, typer.Option("--out", help="case folder (default: runs/<ID>-r<N>)")] = None,
-    engine: Annotated[str, typer.Option("--engine", help="auto | liggghts | cfdem | builtin")] = "auto",
+    engine: Annotated[Engine, typer.Option("--engine", help="auto: liggghts if dry, else cfdem or builtin")] = (
+        Engine.AUTO
+    ),
     n_procs: Annotated[
-        int | None, typer.Option("--np", help="MPI processes (DEM-only runs; CFD-DEM cases use their scene's)")
+        int | None, typer.Option("--np", min=1, help="MPI processes (DEM-only runs; CFD-DEM cases use their scene's)")
     ] = None,
     resume: Annotated[bool, typer.Option("--resume", help="continue an interrupted run")] = False,
     force: Annotated[bool, typer.Option("--force", help="run again; old results move to archive/")] = False,
-    dry_run: Annotated[bool, typer.Option("--dry-run", help="print the command sequence only")] = False,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="print the command sequence only; writes nothing")] = False,
 ) -> None:
     """Run a case folder, or render a preset first and run it."""
-    try:
-        if case is None:
-            scene = _scene(regime, size, resolution, scene_file)
-            case = out_dir or Path("runs") / f"{scene.name}-r{resolution}"
-            if not (case / "scene.toml").exists():
-                render_case(scene, case)
-        if dry_run:
-            scene = load_case(case)
-            chosen = choose_engine(scene, engine)
-            typer.echo(f"engine: {chosen}")
-            for command in engine_commands(case, scene, chosen, n_procs, resume, dry_run=True):
-                typer.echo(command.shell())
-            return
-        manifest = run_case(case, engine, n_procs, resume, force, err)
-    except (SceneError, FileExistsError, RunError) as error:
-        _fail(error)
+    if case is None:
+        scene = _scene(regime, size, resolution, scene_file)
+        case = out_dir or Path("runs") / f"{scene.name}-r{resolution}"
+        rendered = (case / "scene.toml").exists()
+        if not rendered:
+            case_files(scene, case)  # renders in memory: refuses (CfdCaseError, ...) before anything is written
+    else:
+        scene, rendered = load_case(case), True
+    chosen = choose_engine(scene, engine)
+    commands = engine_commands(case, scene, chosen, n_procs, resume, dry_run=dry_run)
+    if dry_run:
+        typer.echo(f"engine: {chosen}")
+        for command in commands:
+            typer.echo(command.shell())
+        return
+    if not rendered:
+        render_case(scene, case)
+    manifest = run_case(case, chosen, n_procs, resume, force, err)
     out.print(f"{case}: finished in {manifest.data['wall_time']:.1f} s; analyse with `collapse analyze {case}`")
 
 
 @app.command()
 def analyze(case: Annotated[Path, typer.Argument(help="case folder with a finished run")]) -> None:
     """post/series.csv (t, x_f, y_t, Ekx_p, Eky_p, E0) and figures/*.png from a run's dumps."""
-    from cfdem_collapse.analysis.report import (
-        analyze_case,
-    )  # pandas, matplotlib, foamlib: 0.7 s of imports the other verbs skip
+    # pandas, matplotlib, foamlib: 0.7 s of imports the other verbs skip
+    from cfdem_collapse.analysis.report import analyze_case
 
-    try:
-        series_path, figures = analyze_case(case)
-    except (FileNotFoundError, ValueError) as error:
-        _fail(error)
+    series_path, figures = analyze_case(case)
     out.print(f"wrote {series_path}")
     for path in figures:
         out.print(f"wrote {path}")

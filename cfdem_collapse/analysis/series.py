@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from cfdem_collapse.errors import AnalysisError
 from cfdem_collapse.output.dumps import Frame
 from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.scene.scaling import G
@@ -134,7 +135,7 @@ def series(frames: Iterable[Frame], scene: Scene) -> tuple[pd.DataFrame, pd.Data
         rows.append((t, prof.front, prof.top, ekx, eky, e0, len(frame)))
         profiles.append(pd.DataFrame({"t": t, "x": prof.x, "h": prof.h}))
     if not rows:
-        raise ValueError("no frames to analyse")
+        raise AnalysisError("no frames to analyse: the dumps hold no particle frame")
     return pd.DataFrame(rows, columns=SERIES_COLUMNS), pd.concat(profiles, ignore_index=True)
 
 

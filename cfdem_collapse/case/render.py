@@ -1,26 +1,28 @@
 """Render a scene into a self-describing case folder with the Jinja2 templates.
 
-Layout (../shared/design.md): scene.toml, DEM/in.liggghts_init,
-DEM/in.liggghts_run, CFD/ (only where the scene needs the fluid), and after a
-run DEM/post/, logs/, manifest.json. Rendering is deterministic for a scene
-(seeds derive from numerics.seed), and never overwrites a file with different
-content.
+Layout (cfdem_collapse.case.paths): scene.toml, DEM/in.liggghts_init,
+DEM/in.liggghts_run, CFD/ and Allrun (only where the scene needs the fluid),
+and after a run DEM/post/, logs/, manifest.json. Rendering is deterministic
+for a scene (seeds derive from numerics.seed), and never overwrites a file
+with different content: every file is rendered first, then all are checked,
+then written, so a refused render writes nothing.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
-from cfdem_collapse.case.cfd import cfd_context, render_cfd
-from cfdem_collapse.case.templates import render, write_files
+from cfdem_collapse.case import paths
+from cfdem_collapse.case.cfd import cfd_files, cfd_plan, make_scripts_executable
+from cfdem_collapse.case.templates import render, template_vars, write_files
+from cfdem_collapse.errors import CaseExistsError
+from cfdem_collapse.scene import scaling
 from cfdem_collapse.scene.definition import POUR_HEIGHT_FACTOR, Scene
 from cfdem_collapse.scene.physics import PhysicsPlan, select_physics
 from cfdem_collapse.scene.scaling import t_free_fall
 
-#: Where the release run writes its text dumps, relative to the case.
-DUMP_DIR = Path("DEM/post/dumps")
 #: Solid fraction expected after settling (J19 section 3.1 reports ~0.56) and
 #: the excess poured so that the settled column overtops h_i before trimming.
 EXPECTED_PACKING = 0.58
@@ -33,6 +35,79 @@ RELAX_FRACTION = 0.25
 #: Thermo lines (progress) per run and restart files per run.
 THERMO_LINES = 200
 RESTARTS = 10
+#: Neighbour-list skin in units of d_p (LIGGGHTS `neighbor`): larger than the
+#: largest grain's displacement between two list rebuilds at dt.
+NEIGHBOR_SKIN = 0.3
+#: Young's moduli LIGGGHTS accepts in SI units without soft_particles / hard_particles (Pa).
+LIGGGHTS_E_RANGE = (5e6, 1e9)
+#: LIGGGHTS `processors` grid of a DEM-only run: split the periodic width, over which the column spreads.
+DEM_ONLY_PROCESSORS = "1 1 *"
+
+
+@dataclass(frozen=True)
+class DiameterClass:
+    """One particletemplate/sphere of the discrete size distribution."""
+
+    diameter: float
+    fraction: float
+
+
+@dataclass(frozen=True)
+class DemPlan:
+    """Everything the DEM scripts (packing and release) are rendered from, in SI units.
+
+    `coupled` scripts run from CFD/ under cfdemSolverPiso or the built-in
+    coupler; the coupling fields are None for a DEM-only scene.
+    """
+
+    seeds: tuple[int, ...]
+    d_p: float
+    rho_p: float
+    youngs_modulus: float
+    poisson_ratio: float
+    restitution: float
+    friction: float
+    friction_pour: float
+    d_b: float
+    l_i: float
+    h_i: float
+    trim_height: float
+    L: float
+    H: float
+    W: float
+    templates: tuple[DiameterClass, ...]
+    n_insert: int
+    fill_height: float
+    dt: float
+    n_settle_steps: int
+    n_relax_steps: int
+    n_steps: int
+    output_interval: int
+    thermo_interval: int
+    restart_interval: int
+    processors: str
+    coupled: bool
+    coupling_interval: int | None
+    dem_force_fix: str | None
+    # physical constants and LIGGGHTS settings the templates take from the code
+    g: float
+    skin: float
+    e_range: tuple[float, float]
+    rayleigh_fraction: float
+    hertz_fraction: float
+    # paths relative to DEM/ (cfdem_collapse.case.paths)
+    packing_file: str
+    restart_dir: str
+    restart_pattern: str
+    checkpoint_file: str
+    dump_dir: str
+    dump_pattern: str
+    resume_env: str
+
+    @property
+    def packing_steps(self) -> int:
+        """Steps of the packing run (settle, then rest after the trim)."""
+        return self.n_settle_steps + self.n_relax_steps
 
 
 def _primes_above(start: int, count: int) -> list[int]:
@@ -45,8 +120,8 @@ def _primes_above(start: int, count: int) -> list[int]:
     return out
 
 
-def dem_context(scene: Scene) -> dict[str, Any]:
-    """Template variables of the DEM scripts (SI units)."""
+def dem_plan(scene: Scene) -> DemPlan:
+    """The DEM scripts' plan of a scene; coupled scenes take the coupling settings from cfd_plan."""
     p = scene.particles
     length, height, width = scene.size
     classes = scene.diameter_classes
@@ -56,58 +131,72 @@ def dem_context(scene: Scene) -> dict[str, Any]:
     fill_height = d_b + POUR_HEIGHT_FACTOR * scene.h_i
     settle_time = SETTLE_FALL_TIMES * t_free_fall(fill_height, p.rho_p, 0.0)
     n_steps = scene.n_steps
-    context = {
-        "seeds": _primes_above(10000 + 97 * scene.numerics.seed % 900000, len(classes) + 2),
-        "d_p": p.d_p,
-        "rho_p": p.rho_p,
-        "youngs_modulus": p.youngs_modulus,
-        "poisson_ratio": p.poisson_ratio,
-        "restitution": p.restitution,
-        "friction": p.friction,
-        "friction_pour": p.friction,
-        "d_b": d_b,
-        "l_i": scene.l_i,
-        "h_i": scene.h_i,
-        "trim_height": d_b + scene.h_i,
-        "L": length,
-        "H": height,
-        "W": width,
-        "templates": [{"diameter": d, "fraction": f} for d, f in classes],
-        "n_insert": n_insert,
-        "fill_height": fill_height,
-        "dt": scene.dt,
-        "n_settle_steps": math.ceil(settle_time / scene.dt),
-        "n_relax_steps": math.ceil(RELAX_FRACTION * settle_time / scene.dt),
-        "n_steps": n_steps,
-        "output_interval": scene.output_every,
-        "thermo_interval": max(1, n_steps // THERMO_LINES),
-        "restart_interval": max(1, n_steps // RESTARTS),
-        "dump_pattern": str(DUMP_DIR.relative_to("DEM") / "dump.*.liggghts"),
-        "processors": "1 1 *",  # split the periodic width: the column then spreads over all ranks
-        "coupled": False,
-    }
-    if select_physics(scene).fluid:
-        cfd = cfd_context(scene)
-        context.update(
-            coupled=True,
-            coupling_interval=cfd["coupling_interval"],
-            dem_force_fix=cfd["dem_force_fix"],
-            processors=cfd["processors"],
-            output_interval=cfd["write_every_dem_steps"],
-        )
-    return context
+    cfd = cfd_plan(scene) if select_physics(scene).fluid else None
+    return DemPlan(
+        seeds=tuple(_primes_above(10000 + 97 * scene.numerics.seed % 900000, len(classes) + 2)),
+        d_p=p.d_p,
+        rho_p=p.rho_p,
+        youngs_modulus=p.youngs_modulus,
+        poisson_ratio=p.poisson_ratio,
+        restitution=p.restitution,
+        friction=p.friction,
+        friction_pour=p.friction,
+        d_b=d_b,
+        l_i=scene.l_i,
+        h_i=scene.h_i,
+        trim_height=d_b + scene.h_i,
+        L=length,
+        H=height,
+        W=width,
+        templates=tuple(DiameterClass(d, f) for d, f in classes),
+        n_insert=n_insert,
+        fill_height=fill_height,
+        dt=scene.dt,
+        n_settle_steps=math.ceil(settle_time / scene.dt),
+        n_relax_steps=math.ceil(RELAX_FRACTION * settle_time / scene.dt),
+        n_steps=n_steps,
+        output_interval=cfd.write_every_dem_steps if cfd else scene.output_every,
+        thermo_interval=max(1, n_steps // THERMO_LINES),
+        restart_interval=max(1, n_steps // RESTARTS),
+        processors=cfd.processors if cfd else DEM_ONLY_PROCESSORS,
+        coupled=cfd is not None,
+        coupling_interval=cfd.coupling_interval if cfd else None,
+        dem_force_fix=cfd.dem_force_fix if cfd else None,
+        g=scaling.G,
+        skin=NEIGHBOR_SKIN * p.d_p,
+        e_range=LIGGGHTS_E_RANGE,
+        rayleigh_fraction=scaling.RAYLEIGH_FRACTION,
+        hertz_fraction=scaling.HERTZ_FRACTION,
+        packing_file=paths.from_dem(paths.PACKING),
+        restart_dir=paths.from_dem(paths.RESTART_DIR),
+        restart_pattern=paths.RESTART_PATTERN,
+        checkpoint_file=paths.from_dem(paths.CFDEM_CHECKPOINT),
+        dump_dir=paths.from_dem(paths.DUMP_DIR),
+        dump_pattern=paths.DUMP_PATTERN,
+        resume_env=paths.RESUME_ENV,
+    )
+
+
+def case_files(scene: Scene, case: Path) -> dict[Path, str]:
+    """Every file of the rendered case and its text (nothing is written)."""
+    case_paths = paths.CasePaths(case)
+    variables = template_vars(dem_plan(scene))
+    files = {case_paths.scene: scene.to_toml()}
+    for name in ("in.liggghts_init", "in.liggghts_run"):
+        files[case_paths.dem / name] = render(f"DEM/{name}.j2", variables)
+    files.update(cfd_files(scene, case))
+    return files
 
 
 def render_case(scene: Scene, case: Path) -> PhysicsPlan:
-    """Render `scene` into the folder `case`; returns the physics the scene gets."""
-    existing = case / "scene.toml"
+    """Render `scene` into the folder `case`; returns the physics the scene gets.
+
+    Raises CaseExistsError if `case` holds another scene, CfdCaseError if the
+    scene cannot become a cfdemSolverPiso case; either way nothing is written.
+    """
+    existing = paths.CasePaths(case).scene
     if existing.exists() and existing.read_text() != scene.to_toml():
-        raise FileExistsError(f"{case} holds a different scene ({existing}); choose another --out")
-    plan = select_physics(scene)
-    context = dem_context(scene)
-    files = {case / "scene.toml": scene.to_toml()}
-    for name in ("in.liggghts_init", "in.liggghts_run"):
-        files[case / "DEM" / name] = render(f"DEM/{name}.j2", context)
-    write_files(files)
-    render_cfd(scene, case)
-    return plan
+        raise CaseExistsError(f"{case} holds a different scene ({existing}); choose another --out", path=existing)
+    files = case_files(scene, case)
+    make_scripts_executable(write_files(files), case)
+    return select_physics(scene)

@@ -8,11 +8,15 @@ checkout has no such resource and reads the repository's folder.
 
 from __future__ import annotations
 
+import dataclasses
 from functools import cache
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import jinja2
+
+from cfdem_collapse.errors import CaseExistsError
 
 
 def _template_dir() -> Path:
@@ -35,19 +39,25 @@ def environment() -> jinja2.Environment:
     )
 
 
-def render(name: str, context: dict) -> str:
-    return environment().get_template(name).render(context)
+def template_vars(plan: Any) -> dict[str, Any]:
+    """A plan dataclass as template variables: its fields, shallow (nested plans keep their attributes)."""
+    return {f.name: getattr(plan, f.name) for f in dataclasses.fields(plan)}
+
+
+def render(name: str, variables: dict[str, Any]) -> str:
+    """Render the template `name` (relative to TEMPLATE_DIR) with `variables`."""
+    return environment().get_template(name).render(variables)
 
 
 def write_files(rendered: dict[Path, str]) -> list[Path]:
     """Write rendered files; a file already there must hold the same text.
 
     All targets are checked before anything is written, so a refused render
-    leaves the case as it was (a rendered case is immutable).
+    leaves the case as it was (a rendered case is immutable): CaseExistsError.
     """
     for target, text in rendered.items():
         if target.exists() and target.read_text() != text:
-            raise FileExistsError(f"{target} exists with different content; refusing to overwrite it")
+            raise CaseExistsError(f"{target} exists with different content; refusing to overwrite it", path=target)
     for target, text in rendered.items():
         if not target.exists():
             target.parent.mkdir(parents=True, exist_ok=True)

@@ -35,7 +35,8 @@ from pathlib import Path
 import numpy as np
 from foamlib import FoamFile
 
-from cfdem_collapse.case.cfd import cfd_context
+from cfdem_collapse.case import paths
+from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.coupler import models
 from cfdem_collapse.coupler.dem_library import Liggghts
 from cfdem_collapse.coupler.fluid import Boundaries, FluidSolver, StepReport
@@ -43,12 +44,11 @@ from cfdem_collapse.coupler.models import BoxMesh
 from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.scene.scaling import G
 
-RESUME_ENV = "CFDEM_COLLAPSE_RESUME"
 #: Pressure-CG iterations above which the AMG hierarchy is rebuilt. In a collapse the first
 #: hierarchy keeps CG at ~17 iterations per step for the whole run (measured on IM at h_i = 10 d_p
 #: with thresholds 12, 20, 30 and never), so the solver's default of 12 only rebuilds in vain.
 AMG_REBUILD_ITERATIONS = 30
-CHECKPOINT = "../DEM/post/restart/liggghts.restartCFDEM"
+CHECKPOINT = paths.from_cfd(paths.CFDEM_CHECKPOINT)
 
 
 @dataclass(frozen=True)
@@ -142,36 +142,36 @@ def latest_time(case: Path) -> tuple[float, Path | None]:
 def run(case: Path) -> None:
     """Run the coupled case to its end time, printing 'Time = t' lines (progress) to stdout."""
     case = case.resolve()
-    scene = Scene.load(case / "scene.toml")
-    ctx = cfd_context(scene)
-    mesh = BoxMesh(ctx["nx"], ctx["ny"], ctx["nz"], ctx["cell_size"])
+    scene = Scene.load(paths.CasePaths(case).scene)
+    ctx = cfd_plan(scene)
+    mesh = BoxMesh(ctx.nx, ctx.ny, ctx.nz, ctx.cell_size)
     fluid = FluidSolver(
         (mesh.nx, mesh.ny, mesh.nz),
         mesh.h,
-        ctx["nu"],
-        ctx["rho_f"],
-        ctx["dt"],
+        ctx.nu,
+        ctx.rho_f,
+        ctx.dt,
         Boundaries.scene_box(),
         ddt_alpha=False,
         amg_rebuild_iterations=AMG_REBUILD_ITERATIONS,
     )
-    coupler = Coupler(fluid, mesh, ctx["rho_f"], ctx["nu"], ctx["alpha_min"])
+    coupler = Coupler(fluid, mesh, ctx.rho_f, ctx.nu, ctx.alpha_min)
     start = 0
-    if os.environ.get(RESUME_ENV) == "1":
+    if os.environ.get(paths.RESUME_ENV) == "1":
         t0, time_dir = latest_time(case)
         if time_dir is None:
             raise SystemExit(f"{case}: nothing to resume (no CFD time directory with U)")
         u = np.asarray(FoamFile(time_dir / "U")["internalField"], dtype=float)
         fluid.set_velocity(grid(u, mesh))
-        start = round(t0 / ctx["dt"])
-    n_steps, every, interval = ctx["n_cfd_steps"], ctx["write_every_cfd_steps"], ctx["coupling_interval"]
+        start = round(t0 / ctx.dt)
+    n_steps, every, interval = ctx.n_cfd_steps, ctx.write_every_cfd_steps, ctx.coupling_interval
     clock = time.perf_counter()
     with Liggghts(cwd=case / "CFD", log=case / "logs" / "liggghts_coupled.screen") as dem:
-        dem.file("../DEM/in.liggghts_run")
+        dem.file(ctx.liggghts_path)
         dem.run(0)
         for k in range(start, n_steps):
             coupler.advance(dem, interval)
-            t = (k + 1) * ctx["dt"]
+            t = (k + 1) * ctx.dt
             report = coupler.last_report
             print(
                 f"Time = {t:.10g}  continuity {report.continuity_error:.3g}  CFL {report.max_cfl:.3g}  "

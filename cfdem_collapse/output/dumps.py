@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from cfdem_collapse.errors import DumpFormatError, MissingFileError
 
-class DumpFormatError(ValueError):
-    """A dump file that does not follow the `dump custom` layout."""
+__all__ = ["DumpFormatError", "Frame", "dump_files", "read_file", "read_frames"]
 
 
 @dataclass(frozen=True)
@@ -114,7 +114,7 @@ def dump_files(source: Path | str, pattern: str = "dump*") -> list[Path]:
         return [source]
     files = sorted((p for p in source.glob(pattern) if p.is_file()), key=_natural_key)
     if not files:
-        raise FileNotFoundError(f"no dump files matching {pattern!r} in {source}")
+        raise MissingFileError(f"no dump files matching {pattern!r} in {source}", path=source)
     return files
 
 

@@ -44,6 +44,7 @@ import numpy as np
 import pandas as pd
 from foamlib import FoamFieldFile, FoamFile
 
+from cfdem_collapse.errors import FluidOutputError
 from cfdem_collapse.output.dumps import Frame, dump_files
 from cfdem_collapse.scene.definition import Scene
 
@@ -57,7 +58,7 @@ VOIDFRACTION = "voidfraction"
 ENERGY_COLUMNS = ["t", "Ekx_f", "Eky_f"]
 #: A particle frame and a CFD time directory are the same instant when their
 #: times differ by less than this fraction of the DEM step: CFD times are whole
-#: multiples of the coupling interval (cfd_case.cfd_context), written with 12
+#: multiples of the coupling interval (cfdem_collapse.case.cfd.cfd_plan), written with 12
 #: significant digits, so real matches differ by ~1e-12 of the time.
 TIME_MATCH_FRACTION = 0.5
 
@@ -65,10 +66,6 @@ TIME_MATCH_FRACTION = 0.5
 _COMPONENTS = {"Scalar": 1, "Vector": 3, "SphericalTensor": 1, "SymmTensor": 6, "Tensor": 9}
 _PROCESSOR = re.compile(r"processor(\d+)$")
 _N_CELLS = re.compile(r"nCells:\s*(\d+)")
-
-
-class FluidOutputError(ValueError):
-    """Fluid output that is missing, inconsistent or of an unknown layout (message says which)."""
 
 
 # --- case layout --------------------------------------------------------------
@@ -221,11 +218,11 @@ def _global_cell_count(cfd: Path, procs: Sequence[Path]) -> int:
 
 def _assemble(cfd: Path, pieces: Iterable[tuple[Path, np.ndarray]]) -> np.ndarray:
     """Global-order array from (processor dir, local array) pieces, via cellProcAddressing."""
-    procs, parts = zip(*pieces)
+    procs, parts = zip(*pieces, strict=True)
     n_cells = _global_cell_count(cfd, procs)
     out = np.full((n_cells, *parts[0].shape[1:]), np.nan)
     seen = np.zeros(n_cells, dtype=bool)
-    for proc, part in zip(procs, parts):
+    for proc, part in zip(procs, parts, strict=True):
         index = _cell_proc_addressing(proc)
         if len(index) != len(part):
             raise FluidOutputError(f"{proc}: {len(part)} cell values for {len(index)} cells")

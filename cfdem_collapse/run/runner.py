@@ -3,10 +3,11 @@
 Engines: `liggghts` (DEM only, Debian's LIGGGHTS) for dry scenes; `cfdem`
 (CFDEMcoupling's cfdemSolverPiso, the steps of the case's Allrun) where it is
 installed. `auto` picks the first that fits the scene. Every command's output
-goes to logs/, every run is recorded in manifest.json (scene, versions, seed,
-command lines, wall times, exit status); nothing produced earlier is deleted:
-a finished case is not re-run unless forced, and then its results are moved
-to archive/<time>/.
+goes to logs/, every run is recorded in manifest.json (scene, versions of
+the package and of the solvers it used, seed, command lines, wall times, exit
+status); nothing produced earlier is deleted: a finished case is not re-run
+unless forced, and then its results are moved to archive/<time>/. A case is
+locked while it runs (run.lock, see cfdem_collapse.run.lock).
 """
 
 from __future__ import annotations
@@ -24,36 +25,44 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
+from enum import StrEnum
 from pathlib import Path
+from typing import Any
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeRemainingColumn
 
 from cfdem_collapse import __version__
-from cfdem_collapse.case.cfd import cfd_context
-from cfdem_collapse.case.render import dem_context
+from cfdem_collapse.case.cfd import cfd_plan
+from cfdem_collapse.case.paths import CFDEM_CHECKPOINT, RESTART_DIR, RESUME_ENV, RUN_OUTPUTS, CasePaths
+from cfdem_collapse.case.render import dem_plan
+from cfdem_collapse.errors import MissingFileError, RunError
+from cfdem_collapse.run.lock import case_lock
 from cfdem_collapse.run.solver_env import foam_env
 from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.scene.physics import select_physics
 
-ENGINES = ("auto", "liggghts", "cfdem", "builtin")
-MANIFEST = "manifest.json"
-PACKING = Path("DEM/post/packing.restart")
-RESTART_DIR = Path("DEM/post/restart")
-#: The DEM checkpoint cfdemSolverPiso writes at every CFD write time (CFD/constant/liggghtsCommands).
-CFDEM_RESTART = RESTART_DIR / "liggghts.restartCFDEM"
-#: Environment variable that makes the coupled DEM script start from CFDEM_RESTART.
-RESUME_ENV = "CFDEM_COLLAPSE_RESUME"
-#: What a run produces (moved to archive/ by --force; the packing and the mesh are kept).
-RUN_OUTPUTS = ("DEM/post/dumps", "DEM/post/restart", "logs", "post", "figures", MANIFEST)
+__all__ = ["Engine", "Manifest", "RunError", "choose_engine", "engine_commands", "load_case", "run_case"]
+
+
+class Engine(StrEnum):
+    """The solver engines of `collapse run --engine`."""
+
+    AUTO = "auto"
+    LIGGGHTS = "liggghts"
+    CFDEM = "cfdem"
+    BUILTIN = "builtin"
+
 
 _THERMO_ROW = re.compile(r"^\s*(\d+)(\s+[-+0-9.eE]+)+\s*$")
 _FOAM_TIME = re.compile(r"^Time = ([-+0-9.eE]+)(\s|$)")
-_VERSION = re.compile(r"LIGGGHTS \(Version ([^)]*)\)")
-
-
-class RunError(RuntimeError):
-    """A run that cannot start or did not finish; the message says why and what to do."""
+#: Version lines of the solvers' banners: LIGGGHTS' first line, OpenFOAM's "Build  : OPENFOAM=1912 patch=...".
+_VERSIONS = {
+    "liggghts": re.compile(r"LIGGGHTS \(Version ([^)]*)\)"),
+    "openfoam": re.compile(r"^Build\s*:\s*(.+?)\s*$"),
+}
+#: Last lines of a failed command's log shown with the error.
+TAIL_LINES = 8
 
 
 LineProgress = Callable[[str], float | None]
@@ -97,11 +106,11 @@ class Manifest:
     """The record of a case's runs (manifest.json)."""
 
     path: Path
-    data: dict = field(default_factory=dict)
+    data: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
     def open(cls, case: Path) -> Manifest:
-        path = case / MANIFEST
+        path = CasePaths(case).manifest
         return cls(path, json.loads(path.read_text()) if path.exists() else {})
 
     def save(self) -> None:
@@ -121,28 +130,30 @@ def _which(name: str, hint: str) -> str:
     return exe
 
 
-def choose_engine(scene: Scene, engine: str) -> str:
+def choose_engine(scene: Scene, engine: Engine | str) -> Engine:
     """Resolve `auto` and refuse an engine that cannot simulate the scene's physics."""
-    if engine not in ENGINES:
-        raise RunError(f"engine = {engine!r}: choose one of {'|'.join(ENGINES)}")
+    try:
+        engine = Engine(engine)
+    except ValueError:
+        raise RunError(f"engine = {engine!r}: choose one of {'|'.join(Engine)}") from None
     plan = select_physics(scene)
-    if engine == "auto":
+    if engine is Engine.AUTO:
         if not plan.fluid:
-            return "liggghts"
-        return "cfdem" if shutil.which("cfdemSolverPiso") else "builtin"
-    if plan.fluid and engine == "liggghts":
+            return Engine.LIGGGHTS
+        return Engine.CFDEM if shutil.which("cfdemSolverPiso") else Engine.BUILTIN
+    if plan.fluid and engine is Engine.LIGGGHTS:
         raise RunError(
             f"scene {scene.name} needs the fluid ({plan.reason}); engine 'liggghts' runs DEM only: "
             "use --engine cfdem (CFDEMcoupling) or --engine auto"
         )
-    if not plan.fluid and engine != "liggghts":
+    if not plan.fluid and engine is not Engine.LIGGGHTS:
         raise RunError(f"scene {scene.name} runs DEM only ({plan.reason}): use --engine liggghts or auto")
     return engine
 
 
 def latest_restart(case: Path) -> Path | None:
     """Newest LIGGGHTS restart file of an interrupted DEM-only run."""
-    files = sorted((case / RESTART_DIR).glob("run.*.restart"), key=lambda p: int(p.name.split(".")[1]))
+    files = CasePaths(case).restarts()
     return files[-1] if files else None
 
 
@@ -162,17 +173,16 @@ def _liggghts_argv(n_procs: int, script: str) -> list[str]:
 
 def _packing(case: Path, scene: Scene, n_procs: int) -> list[Command]:
     """The packing run (pour, settle, trim), unless its restart file exists."""
-    if (case / PACKING).exists():
+    if CasePaths(case).packing.exists():
         return []
     argv = _liggghts_argv(n_procs, "in.liggghts_init")
-    context = dem_context(scene)
-    end = (context["n_settle_steps"] + context["n_relax_steps"]) * scene.dt
-    return [Command("packing", argv, case / "DEM", end, liggghts_progress(scene.dt))]
+    end = dem_plan(scene).packing_steps * scene.dt
+    return [Command("packing", argv, CasePaths(case).dem, end, liggghts_progress(scene.dt))]
 
 
 def _mesh(case: Path) -> list[Command]:
     """blockMesh and checkMesh of the CFD box, unless the mesh exists."""
-    cfd = case / "CFD"
+    cfd = CasePaths(case).cfd
     if (cfd / "constant/polyMesh/points").exists():
         return []
     return [Command("blockMesh", ["blockMesh"], cfd), Command("checkMesh", ["checkMesh"], cfd)]
@@ -207,36 +217,46 @@ def cfdem_commands(case: Path, scene: Scene, resume: bool, require_solver: bool 
     latestTime) and LIGGGHTS from the checkpoint written at that time.
     """
     solver = _which("cfdemSolverPiso", _CFDEM_HINT) if require_solver else "cfdemSolverPiso"
-    ctx = cfd_context(scene)
-    n = ctx["n_procs"]
-    cfd = case / "CFD"
+    plan = cfd_plan(scene)
+    n = plan.n_procs
+    cfd = CasePaths(case).cfd
     commands = [*_mesh(case), *_packing(case, scene, n)]
     if n > 1 and not (cfd / "processor0").exists():
         commands.append(Command("decomposePar", ["decomposePar"], cfd))
-    env = {}
-    if resume:
-        if not (case / CFDEM_RESTART).exists():
-            raise RunError(f"{case}: nothing to resume ({CFDEM_RESTART} missing); run without --resume")
-        env[RESUME_ENV] = "1"
     solve = [*_mpi_launcher(n), solver, *(["-parallel"] if n > 1 else [])]
-    commands.append(Command("cfdemSolverPiso", solve, cfd, ctx["end_time"], foam_progress, env))
+    commands.append(Command("cfdemSolverPiso", solve, cfd, plan.end_time, foam_progress, _resume_env(case, resume)))
     if n > 1:
         commands.append(Command("reconstructPar", ["reconstructPar", "-noLagrangian"], cfd))
     return commands
 
 
+def _resume_env(case: Path, resume: bool) -> dict[str, str]:
+    """The environment that makes a coupled run start from the CFDEM checkpoint (resume), else {}."""
+    if not resume:
+        return {}
+    if not CasePaths(case).cfdem_checkpoint.exists():
+        raise RunError(f"{case}: nothing to resume ({CFDEM_CHECKPOINT} missing); run without --resume")
+    return {RESUME_ENV: "1"}
+
+
 def engine_commands(
-    case: Path, scene: Scene, engine: str, n_procs: int | None, resume: bool, dry_run: bool = False
+    case: Path, scene: Scene, engine: Engine, n_procs: int | None, resume: bool, dry_run: bool = False
 ) -> list[Command]:
-    """The command sequence of a (resolved) engine for a case; dry_run does not require the solver."""
-    if engine == "liggghts":
+    """The command sequence of a (resolved) engine for a case; dry_run does not require the solver.
+
+    Reads the case folder (what is done already) but writes nothing; the case
+    need not exist (a dry run of a preset).
+    """
+    if n_procs is not None and n_procs < 1:
+        raise RunError(f"--np {n_procs}: must be >= 1")
+    if engine is Engine.LIGGGHTS:
         return liggghts_commands(case, scene, n_procs or 1, resume)
     if n_procs not in (None, scene.numerics.n_procs):
         raise RunError(
             f"--np {n_procs}: a CFD-DEM case runs on its scene's numerics.n_procs = {scene.numerics.n_procs} "
             "(the mesh decomposition and the LIGGGHTS processor grid derive from it): render it with that count"
         )
-    if engine == "cfdem":
+    if engine is Engine.CFDEM:
         return cfdem_commands(case, scene, resume, require_solver=not dry_run)
     return builtin_commands(case, scene, resume)
 
@@ -248,25 +268,20 @@ def builtin_commands(case: Path, scene: Scene, resume: bool) -> list[Command]:
             f"numerics.n_procs = {scene.numerics.n_procs}: the built-in coupler hosts one serial LIGGGHTS; "
             "render the scene with n_procs = 1 (or run it with --engine cfdem)"
         )
-    env = {}
-    if resume:
-        if not (case / CFDEM_RESTART).exists():
-            raise RunError(f"{case}: nothing to resume ({CFDEM_RESTART} missing); run without --resume")
-        env[RESUME_ENV] = "1"
     coupled = Command(
         "coupler",
         [sys.executable, "-m", "cfdem_collapse.coupler", str(case.resolve())],
         case,
-        cfd_context(scene)["end_time"],
+        cfd_plan(scene).end_time,
         foam_progress,
-        env,
+        _resume_env(case, resume),
     )
     return [*_mesh(case), *_packing(case, scene, 1), coupled]
 
 
 def _cfd_time_dirs(case: Path) -> list[Path]:
     """CFD output: time directories other than 0/, and processor*/ decompositions."""
-    cfd = case / "CFD"
+    cfd = CasePaths(case).cfd
     if not cfd.is_dir():
         return []
     out = []
@@ -283,7 +298,7 @@ def _cfd_time_dirs(case: Path) -> list[Path]:
 def archive_outputs(case: Path) -> Path:
     """Move a previous run's outputs to archive/<UTC time>/ (never delete them)."""
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
-    target = case / "archive" / stamp
+    target = CasePaths(case).archive / stamp
     for src in [case / rel for rel in RUN_OUTPUTS] + _cfd_time_dirs(case):
         if src.exists():
             dst = target / src.relative_to(case)
@@ -295,9 +310,9 @@ def archive_outputs(case: Path) -> Path:
 ProgressHook = Callable[[float, float], None]
 
 
-def _execute(command: Command, log: Path, on_progress: ProgressHook) -> tuple[int, str]:
-    """Run one command, teeing its output to `log`; returns (exit status, solver version)."""
-    version = ""
+def _execute(command: Command, log: Path, on_progress: ProgressHook) -> tuple[int, dict[str, str]]:
+    """Run one command, teeing its output to `log`; returns (exit status, solver versions in its banner)."""
+    versions: dict[str, str] = {}
     with open(log, "w") as sink:
         process = subprocess.Popen(
             command.argv,
@@ -313,11 +328,12 @@ def _execute(command: Command, log: Path, on_progress: ProgressHook) -> tuple[in
             assert process.stdout is not None
             for line in process.stdout:
                 sink.write(line)
-                if not version and (match := _VERSION.search(line)):
-                    version = match.group(1)
+                for solver, pattern in _VERSIONS.items():
+                    if solver not in versions and (match := pattern.search(line)):
+                        versions[solver] = match.group(1)
                 if command.progress and (t := command.progress(line)) is not None:
                     on_progress(t, command.end_time)
-            return process.wait(), version
+            return process.wait(), versions
         except KeyboardInterrupt:
             os.killpg(process.pid, signal.SIGTERM)
             try:
@@ -328,8 +344,6 @@ def _execute(command: Command, log: Path, on_progress: ProgressHook) -> tuple[in
 
 
 def _check_state(case: Path, manifest: Manifest, resume: bool, force: bool) -> None:
-    if resume and force:
-        raise RunError("--resume and --force exclude each other")
     if manifest.status == "finished" and not force:
         raise RunError(f"{case} has a finished run; use --force to run again (results move to archive/)")
     if manifest.status in ("running", "interrupted", "failed") and not (resume or force):
@@ -337,42 +351,83 @@ def _check_state(case: Path, manifest: Manifest, resume: bool, force: bool) -> N
 
 
 def load_case(case: Path) -> Scene:
-    scene_file = case / "scene.toml"
+    """The scene of a rendered case folder."""
+    scene_file = CasePaths(case).scene
     if not scene_file.exists():
-        raise RunError(f"{case} is not a case folder (no scene.toml): render it with `collapse render`")
+        raise MissingFileError(
+            f"{case} is not a case folder (no scene.toml): render it with `collapse render`", path=scene_file
+        )
     return Scene.load(scene_file)
+
+
+def _mpirun_version(commands: list[Command]) -> dict[str, str]:
+    """Open MPI's version ("mpirun (Open MPI) 4.1.4") where a command is launched by mpirun."""
+    for command in commands:
+        if Path(command.argv[0]).name == "mpirun":
+            result = subprocess.run(
+                [command.argv[0], "--version"], capture_output=True, text=True, env=foam_env(), check=False
+            )
+            first = result.stdout.strip().splitlines()
+            return {"mpirun": first[0]} if first else {}
+    return {}
+
+
+def _tail(log: Path, n: int = TAIL_LINES) -> str:
+    return "".join(log.read_text(errors="replace").splitlines(keepends=True)[-n:])
 
 
 def run_case(
     case: Path,
-    engine: str = "auto",
+    engine: Engine | str = Engine.AUTO,
     n_procs: int | None = None,
     resume: bool = False,
     force: bool = False,
     console: Console | None = None,
 ) -> Manifest:
-    """Run a rendered case folder to its end time; returns the manifest."""
+    """Run a rendered case folder to its end time under the case's lock; returns the manifest.
+
+    Everything that can be refused (engine, processes, resume, state, lock) is
+    checked before anything in the case is written.
+    """
     console = console or Console(stderr=True)
     scene = load_case(case)
     engine = choose_engine(scene, engine)
-    manifest = Manifest.open(case)
-    _check_state(case, manifest, resume, force)
-    if force and manifest.status:
-        console.print(f"previous results moved to {archive_outputs(case)}")
+    if resume and force:
+        raise RunError("--resume and --force exclude each other")
+    with case_lock(case, notify=console.print):
         manifest = Manifest.open(case)
-    commands = engine_commands(case, scene, engine, n_procs, resume)
-    for folder in ("logs", "DEM/post/dumps", RESTART_DIR):
-        (case / folder).mkdir(parents=True, exist_ok=True)
+        _check_state(case, manifest, resume, force)
+        commands = engine_commands(case, scene, engine, n_procs, resume)
+        if force and manifest.status:
+            console.print(f"previous results moved to {archive_outputs(case)}")
+            manifest = Manifest.open(case)
+        return _run_commands(case, scene, engine, n_procs, commands, manifest, console)
+
+
+def _run_commands(
+    case: Path,
+    scene: Scene,
+    engine: Engine,
+    n_procs: int | None,
+    commands: list[Command],
+    manifest: Manifest,
+    console: Console,
+) -> Manifest:
+    """Execute the commands in order, recording each in the manifest."""
+    case_paths = CasePaths(case)
+    for folder in (case_paths.logs, case_paths.dumps, case_paths.restart_dir):
+        folder.mkdir(parents=True, exist_ok=True)
+    versions = {"cfdem_collapse": __version__, "python": sys.version.split()[0], "host": platform.node()}
     manifest.data.update(
         {
             "scene": scene.to_dict(),
-            "engine": engine,
+            "engine": engine.value,
             "n_procs": n_procs or scene.numerics.n_procs,
             "seed": scene.numerics.seed,
             "dt": scene.dt,
             "end_time": scene.end_time,
             "n_steps": scene.n_steps,
-            "versions": {"cfdem_collapse": __version__, "python": sys.version.split()[0], "host": platform.node()},
+            "versions": {**manifest.data.get("versions", {}), **versions, **_mpirun_version(commands)},
             "status": "running",
         }
     )
@@ -380,8 +435,8 @@ def run_case(
     manifest.save()
     for command in commands:
         attempt = sum(c["name"] == command.name for c in manifest.data["commands"])
-        log = case / "logs" / f"{command.name}{f'.{attempt}' if attempt else ''}.log"
-        record = {
+        log = case_paths.log(command.name, attempt)
+        record: dict[str, Any] = {
             "name": command.name,
             "argv": command.argv,
             "cwd": str(command.cwd),
@@ -393,22 +448,28 @@ def run_case(
         start = time.perf_counter()
         try:
             with _progress_bar(console, command.name) as hook:
-                status, version = _execute(command, log, hook)
+                status, solver_versions = _execute(command, log, hook)
         except KeyboardInterrupt:
             record.update(wall_time=time.perf_counter() - start, exit_status="interrupted")
             manifest.data["status"] = "interrupted"
             manifest.save()
             raise RunError(
-                f"interrupted during {command.name}; outputs kept; continue with `collapse run {case} --resume`"
+                f"interrupted during {command.name}; outputs kept; continue with `collapse run {case} --resume`",
+                path=case,
+                log=log,
             ) from None
         record.update(wall_time=time.perf_counter() - start, exit_status=status)
-        if version:
-            manifest.data["versions"]["liggghts"] = version
+        manifest.data["versions"].update(solver_versions)
         if status != 0:
             manifest.data["status"] = "failed"
             manifest.save()
-            tail = "".join(log.read_text().splitlines(keepends=True)[-8:])
-            raise RunError(f"{command.name} failed (exit {status}); see {log}:\n{tail}")
+            raise RunError(
+                f"{command.name} failed (exit {status}); its log is {log}; outputs kept: fix the cause, then "
+                f"`collapse run {case} --resume` (or --force to start over)",
+                path=case,
+                log=log,
+                tail=_tail(log),
+            )
         manifest.save()
     manifest.data["status"] = "finished"
     manifest.data["wall_time"] = sum(c.get("wall_time", 0.0) for c in manifest.data["commands"])

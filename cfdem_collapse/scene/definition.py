@@ -3,7 +3,9 @@
 Geometry is given in multiples of the mean particle diameter d_p, as in J19
 section 3.1 (l_i = h_i = 30 d_p, L = 150 d_p, H = 80 d_p, W = 10 d_p). A scene
 is validated on construction; an invalid one raises SceneError naming the
-field, the value and the limit. Scenes round-trip through TOML.
+field, the value and the limit (or the expected type). Scenes round-trip
+through TOML; a file that is not valid TOML raises SceneError with the line
+and column, a missing one MissingFileError.
 """
 
 from __future__ import annotations
@@ -11,18 +13,19 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+import types
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import tomli_w
 
+from cfdem_collapse.errors import MissingFileError, SceneError, toml_syntax_error
 from cfdem_collapse.scene import scaling
 from cfdem_collapse.scene.scaling import Regime
 
-
-class SceneError(ValueError):
-    """An invalid scene: the message names the field, its value and the limit."""
+__all__ = ["Column", "Domain", "Fluid", "Numerics", "Particles", "Scene", "SceneError"]
 
 
 @dataclass(frozen=True)
@@ -135,7 +138,7 @@ class Scene:
         ks = range(-2, 3)
         weights = [math.exp(-0.5 * k * k) for k in ks]
         total = sum(weights)
-        return [(p.d_p * (1.0 + k * p.sigma_d), w / total) for k, w in zip(ks, weights)]
+        return [(p.d_p * (1.0 + k * p.sigma_d), w / total) for k, w in zip(ks, weights, strict=True)]
 
     @property
     def r_min(self) -> float:
@@ -216,8 +219,15 @@ class Scene:
         known = {"name", "fluid", *sections}
         unknown = set(data) - known
         if unknown:
-            raise SceneError(f"unknown scene section(s) {sorted(unknown)}; expected {sorted(known)}")
-        kwargs: dict[str, Any] = {"name": data.get("name", "custom")}
+            raise SceneError(
+                f"unknown scene section(s) {sorted(unknown)}; expected {sorted(known)}",
+                field=sorted(unknown)[0],
+                limit=f"one of {sorted(known)}",
+            )
+        name = data.get("name", "custom")
+        if not isinstance(name, str):
+            raise SceneError(f"name = {name!r}: expected a string", field="name", value=name, limit="str")
+        kwargs: dict[str, Any] = {"name": name}
         for key, kind in sections.items():
             kwargs[key] = _section(kind, key, data.get(key, {}))
         kwargs["fluid"] = _section(Fluid, "fluid", data["fluid"]) if "fluid" in data else None
@@ -225,16 +235,71 @@ class Scene:
 
     @classmethod
     def load(cls, path: Path) -> Scene:
-        with open(path, "rb") as stream:
-            return cls.from_dict(tomllib.load(stream))
+        """Read a scene file; SceneError (with the file, line and column) for invalid TOML or fields."""
+        path = Path(path)
+        try:
+            with open(path, "rb") as stream:
+                data = tomllib.load(stream)
+        except FileNotFoundError:
+            raise MissingFileError(f"scene file {path} does not exist", path=path) from None
+        except IsADirectoryError:
+            raise MissingFileError(f"scene file {path} is a folder, not a TOML file", path=path) from None
+        except tomllib.TOMLDecodeError as error:
+            raise toml_syntax_error(path, error) from None
+        except UnicodeDecodeError as error:
+            raise SceneError(f"{path}: not a text (UTF-8) file: {error.reason}", path=path) from None
+        try:
+            return cls.from_dict(data)
+        except SceneError as error:
+            raise SceneError(
+                f"{path}: {error}", field=error.field, value=error.value, limit=error.limit, path=path
+            ) from None
 
 
-def _section(kind: type, name: str, values: dict[str, Any]) -> Any:
+def _section(kind: type, name: str, values: Any) -> Any:
+    if not isinstance(values, dict):
+        raise SceneError(f"{name} = {values!r}: expected a table [{name}]", field=name, value=values, limit="table")
     names = {f.name for f in dataclasses.fields(kind)}
     unknown = set(values) - names
     if unknown:
-        raise SceneError(f"unknown field(s) {sorted(unknown)} in [{name}]; expected {sorted(names)}")
+        raise SceneError(
+            f"unknown field(s) {sorted(unknown)} in [{name}]; expected {sorted(names)}",
+            field=f"{name}.{sorted(unknown)[0]}",
+            limit=f"one of {sorted(names)}",
+        )
     return kind(**values)
+
+
+def _accepts(kind: Any, value: object) -> bool:
+    """Whether a TOML value fits a field annotation: int, float (an int is a float too), str, X | None."""
+    if isinstance(kind, types.UnionType) or typing.get_origin(kind) is typing.Union:
+        return any(_accepts(k, value) for k in typing.get_args(kind))
+    if kind is type(None):
+        return value is None
+    if isinstance(value, bool):
+        return kind is bool
+    if kind is float:
+        return isinstance(value, int | float)
+    return isinstance(value, kind)
+
+
+def _type_name(kind: Any) -> str:
+    names = [k.__name__ for k in typing.get_args(kind) if k is not type(None)] if typing.get_args(kind) else []
+    return " or ".join(names) if names else getattr(kind, "__name__", str(kind))
+
+
+def _check_types(kind: type, section: str, values: dict[str, Any]) -> None:
+    """SceneError for the first value whose type does not fit its field (d_p = "one": expected float)."""
+    hints = typing.get_type_hints(kind)
+    for key, value in values.items():
+        if not _accepts(hints[key], value):
+            expected = _type_name(hints[key])
+            raise SceneError(
+                f"{section}.{key} = {value!r}: expected {expected}, got {type(value).__name__}",
+                field=f"{section}.{key}",
+                value=value,
+                limit=expected,
+            )
 
 
 def _drop_none(data: dict[str, Any]) -> dict[str, Any]:
@@ -246,12 +311,16 @@ def _drop_none(data: dict[str, Any]) -> dict[str, Any]:
 
 def _require(condition: bool, field_name: str, value: object, limit: str) -> None:
     if not condition:
-        raise SceneError(f"{field_name} = {value!r}: {limit}")
+        raise SceneError(f"{field_name} = {value!r}: {limit}", field=field_name, value=value, limit=limit)
 
 
 def validate(scene: Scene) -> None:
-    """Raise SceneError for the first invalid field of a scene."""
+    """Raise SceneError for the first invalid field of a scene (wrong type, then out of range)."""
     c, d, p, n = scene.column, scene.domain, scene.particles, scene.numerics
+    for section in ("column", "domain", "particles", "fluid", "numerics"):
+        obj = getattr(scene, section)
+        if obj is not None:
+            _check_types(type(obj), section, dataclasses.asdict(obj))
     for section, obj in (("column", c), ("domain", d), ("particles", p)):
         for f in dataclasses.fields(obj):
             value = getattr(obj, f.name)

@@ -15,13 +15,23 @@ viscosity 1.8e-5 Pa s (0.018 mPa s), which we use.
 from __future__ import annotations
 
 import math
+from enum import StrEnum
 
 from cfdem_collapse.scene import scaling
 from cfdem_collapse.scene.definition import Column, Domain, Fluid, Numerics, Particles, Scene, SceneError
 from cfdem_collapse.scene.scaling import Regime
 
+
+class Size(StrEnum):
+    """The three particle sizes of J19 Table 1: large, medium, small."""
+
+    L = "L"
+    M = "M"
+    S = "S"
+
+
 #: Particle diameters of the three sizes (J19 Table 1).
-SIZES = {"L": 5e-3, "M": 1e-3, "S": 0.2e-3}
+SIZES = {Size.L: 5e-3, Size.M: 1e-3, Size.S: 0.2e-3}
 #: Medium-size reference values (J19 Table 1, d_p = 1 mm).
 D_REF = SIZES["M"]
 E_REF = 2.5e8
@@ -35,6 +45,8 @@ LETTER = {Regime.FREE_FALL: "F", Regime.INERTIAL: "I", Regime.VISCOUS: "V"}
 PAPER_RESOLUTION = 30
 #: Default resolution of `collapse render/run`: coarse, for quick looks and tests.
 DEFAULT_RESOLUTION = 10
+#: Coarsest column: below 4 diameters the column has no interior (a grain and its walls).
+MIN_RESOLUTION = 4
 
 
 def parse_regime(name: str) -> Regime:
@@ -42,12 +54,17 @@ def parse_regime(name: str) -> Regime:
         return Regime(name)
     except ValueError:
         choices = "|".join(r.value for r in Regime)
-        raise SceneError(f"unknown preset regime {name!r}: choose one of {choices}") from None
+        raise SceneError(
+            f"unknown preset regime {name!r}: choose one of {choices}", value=name, limit=choices
+        ) from None
 
 
-def _check_size(size: str) -> None:
-    if size not in SIZES:
-        raise SceneError(f"unknown preset size {size!r}: choose one of {'|'.join(SIZES)}")
+def parse_size(name: str) -> Size:
+    try:
+        return Size(name)
+    except ValueError:
+        choices = "|".join(s.value for s in Size)
+        raise SceneError(f"unknown preset size {name!r}: choose one of {choices}", value=name, limit=choices) from None
 
 
 def preset_fluid(regime: Regime, d_p: float) -> Fluid:
@@ -71,21 +88,26 @@ def domain_for(resolution: int, cell_size: float = Numerics.cell_size) -> Domain
     return Domain(L=whole_cells(5.0 * resolution), H=whole_cells(8.0 * resolution / 3.0), W=10.0)
 
 
-def preset(regime: str | Regime, size: str, resolution: int = DEFAULT_RESOLUTION) -> Scene:
+def preset(regime: str | Regime, size: str | Size, resolution: int = DEFAULT_RESOLUTION) -> Scene:
     """Scene of Table 1 case (regime, size) with h_i = l_i = resolution x d_p.
 
     Every dimensionless group of the case (St, r_rho, Re, aspect ratio,
     E/(rho_p g d_p)) is kept; only the number of grains changes.
     """
-    regime = parse_regime(regime) if isinstance(regime, str) else regime
-    _check_size(size)
-    if resolution < 4:
-        raise SceneError(f"resolution = {resolution!r}: must be >= 4 particle diameters per column height")
+    regime = parse_regime(regime) if not isinstance(regime, Regime) else regime
+    size = parse_size(size) if not isinstance(size, Size) else size
+    if resolution < MIN_RESOLUTION:
+        raise SceneError(
+            f"resolution = {resolution!r}: must be >= {MIN_RESOLUTION} particle diameters per column height",
+            field="resolution",
+            value=resolution,
+            limit=f">= {MIN_RESOLUTION}",
+        )
     d_p = SIZES[size]
     particles = Particles(d_p=d_p, youngs_modulus=scaling.similar_youngs_modulus(E_REF, D_REF, d_p))
     fluid = preset_fluid(regime, d_p)
     return Scene(
-        name=f"{LETTER[regime]}{size}",
+        name=f"{LETTER[regime]}{size.value}",
         column=Column(l_i=float(resolution), h_i=float(resolution)),
         domain=domain_for(resolution),
         particles=particles,

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 
 #: Gravitational acceleration (m/s^2).
 G = 9.81
@@ -99,7 +99,7 @@ def reynolds_number(
 # --- flow regimes -----------------------------------------------------------
 
 
-class Regime(str, Enum):
+class Regime(StrEnum):
     """The three flow regimes of J19 section 2.2 (free-fall, fluid-inertial, viscous)."""
 
     FREE_FALL = "free-fall"

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from cfdem_collapse.case import cfd as cfd_case
-from cfdem_collapse.case.cfd import cfd_context, render_cfd
+from cfdem_collapse.case.cfd import cfd_plan, render_cfd
 from cfdem_collapse.run.solver_env import foam_env, run_foam
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Fluid, Scene
@@ -222,8 +222,8 @@ def test_control_dict_time_stepping(case: tuple[Scene, Path, list[Path]]) -> Non
     assert scene.end_time <= end_time + 1e-12 < scene.end_time + frame
     # frames as close as CFD steps allow to the scene's output_every DEM steps
     assert abs(write_steps * n - scene.output_every) <= n / 2
-    ctx = cfd_context(scene)
-    assert ctx["write_every_dem_steps"] == write_steps * n and ctx["n_dem_steps"] == round(steps) * n
+    ctx = cfd_plan(scene)
+    assert ctx.write_every_dem_steps == write_steps * n and ctx.n_dem_steps == round(steps) * n
 
 
 # --- couplingProperties -------------------------------------------------------------
@@ -263,7 +263,7 @@ def test_coupling_properties_mandatory_keywords(case: tuple[Scene, Path, list[Pa
 def test_coupling_pairing_rules(case: tuple[Scene, Path, list[Path]]) -> None:
     scene, case_dir, _ = case
     cfd, file = case_dir / "CFD", "constant/couplingProperties"
-    ctx = cfd_context(scene)
+    ctx = cfd_plan(scene)
     model_type = value(cfd, file, "modelType").strip('"')
     force_models = words(value(cfd, file, "forceModels"))
     # facts 1.4: A needs gradPForce and viscForce, B forbids them; Bfull cannot run in cfdemSolverPiso
@@ -280,16 +280,16 @@ def test_coupling_pairing_rules(case: tuple[Scene, Path, list[Path]]) -> None:
     assert value(cfd, file, f"{props}/treatForceExplicit") in {"false", "off", "no"}
     # implForceDEM true <=> the DEM must use couple/cfd/force/implicit (facts 8.5)
     impl = value(cfd, file, f"{props}/implForceDEM") in {"true", "on", "yes"}
-    assert impl == ctx["implicit_force"]
-    assert ctx["dem_force_fix"].split()[0] == ("couple/cfd/force/implicit" if impl else "couple/cfd/force")
+    assert impl == ctx.implicit_force
+    assert ctx.dem_force_fix.split()[0] == ("couple/cfd/force/implicit" if impl else "couple/cfd/force")
     if not impl:  # a frozen drag force is only stable for T_c << tau_p (facts 8.12)
-        assert ctx["coupling_to_response_time"] <= ctx["max_coupling_to_response_time"]
+        assert ctx.coupling_to_response_time <= ctx.max_coupling_to_response_time
     # divided alphaMin: accepted range [0.01, 1] (facts 2.2) and below the voidfraction of a
     # random close packing (1 - 0.64), so it never clips a real packing
     alpha_min = float(value(cfd, file, "dividedProps/alphaMin"))
     assert 0.01 <= alpha_min <= 1.0 and alpha_min < 1.0 - 0.64
     # cells hold several particle volumes (facts 5.3 checkCouplingInterval, 8.2)
-    assert ctx["cell_to_particle_volume"] >= ctx["min_cell_to_particle_volume"]
+    assert ctx.cell_to_particle_volume >= ctx.min_cell_to_particle_volume
 
 
 def test_liggghts_commands(case: tuple[Scene, Path, list[Path]]) -> None:
@@ -342,8 +342,8 @@ def test_schemes_and_solution(case: tuple[Scene, Path, list[Path]]) -> None:
 def test_mesh_is_the_scene_box(case: tuple[Scene, Path, list[Path]]) -> None:
     scene, case_dir, _ = case
     cfd = case_dir / "CFD"
-    ctx = cfd_context(scene)
-    nx, ny, nz = ctx["nx"], ctx["ny"], ctx["nz"]
+    ctx = cfd_plan(scene)
+    nx, ny, nz = ctx.nx, ctx.ny, ctx.nz
     d = scene.domain
     assert (nx, ny, nz) == tuple(round(x / scene.numerics.cell_size) for x in (d.L, d.H, d.W))
     out = foam(cfd, "checkMesh")
@@ -392,18 +392,18 @@ def test_decomposition_matches_processor_grid(tmp_path: Path, n_procs: int) -> N
     scene = presets.preset("inertial", "M", RESOLUTION).replace(numerics={"n_procs": n_procs})
     render_cfd(scene, tmp_path)
     cfd = tmp_path / "CFD"
-    ctx = cfd_context(scene)
-    grid = ctx["processor_grid"]
+    ctx = cfd_plan(scene)
+    grid = ctx.processor_grid
     assert math.prod(grid) == n_procs
     assert int(value(cfd, "system/decomposeParDict", "numberOfSubdomains")) == math.prod(grid)
     assert tuple(int(x) for x in words(value(cfd, "system/decomposeParDict", "simpleCoeffs/n"))) == grid
-    assert ctx["processors"] == " ".join(map(str, grid))  # the LIGGGHTS processors command
-    assert all(g <= c for g, c in zip(grid, (ctx["nx"], ctx["ny"], ctx["nz"])))  # no empty subdomain
+    assert ctx.processors == " ".join(map(str, grid))  # the LIGGGHTS processors command
+    assert all(g <= c for g, c in zip(grid, (ctx.nx, ctx.ny, ctx.nz), strict=True))  # no empty subdomain
     if n_procs == 2:
         foam(cfd, "blockMesh")
         out = foam(cfd, "decomposePar")
         cells = [int(c) for c in re.findall(r"Number of cells = (\d+)", out)]
-        assert len(cells) == 2 and sum(cells) == ctx["n_cells"] and min(cells) > 0
+        assert len(cells) == 2 and sum(cells) == ctx.n_cells and min(cells) > 0
         assert (cfd / "processor0").is_dir() and (cfd / "processor1").is_dir()
 
 
@@ -422,7 +422,7 @@ def test_dry_scene_has_no_cfd(tmp_path: Path) -> None:
     assert render_cfd(scene, tmp_path) == []
     assert list(tmp_path.iterdir()) == []
     with pytest.raises(cfd_case.CfdCaseError, match="no CFD"):
-        cfd_context(scene)
+        cfd_plan(scene)
 
 
 def test_render_refuses_to_overwrite(tmp_path: Path) -> None:
@@ -440,8 +440,8 @@ def test_render_refuses_to_overwrite(tmp_path: Path) -> None:
 def test_virtual_mass_scene(tmp_path: Path) -> None:
     """Light grains (added mass 0.5 rho_f / rho_p > 0.25) get virtualMassForce, with its mandatory keys."""
     scene = presets.preset("inertial", "M", RESOLUTION).replace(particles={"rho_p": 1500.0})
-    ctx = cfd_context(scene)
-    assert "virtualMassForce" in ctx["force_model_names"] and ctx["virtual_mass"]
+    ctx = cfd_plan(scene)
+    assert "virtualMassForce" in ctx.force_model_names and ctx.virtual_mass
     render_cfd(scene, tmp_path)
     cfd, file = tmp_path / "CFD", "constant/couplingProperties"
     assert "virtualMassForce" in words(value(cfd, file, "forceModels"))

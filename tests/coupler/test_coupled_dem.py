@@ -19,8 +19,9 @@ import numpy as np
 import pytest
 
 from cfdem_collapse.analysis.series import grains
-from cfdem_collapse.case.cfd import cfd_context
-from cfdem_collapse.case.render import DUMP_DIR, render_case
+from cfdem_collapse.case.cfd import cfd_plan
+from cfdem_collapse.case.paths import DUMP_DIR
+from cfdem_collapse.case.render import render_case
 from cfdem_collapse.output.dumps import read_frames
 from cfdem_collapse.scene import presets
 
@@ -41,13 +42,13 @@ def test_dem_scripts_run_in_liggghts(tmp_path: Path, regime: str, size: str) -> 
     case = tmp_path / f"{regime}-{size}"
     render_case(scene, case)
     run_script = (case / "DEM/in.liggghts_run").read_text()
-    context = cfd_context(scene)
+    context = cfd_plan(scene)
     # The pairing the solver relies on (facts 5.1): map array, the coupling fix, then the force fix.
     assert "atom_modify     map array" in run_script
-    assert re.search(rf"couple/cfd couple_every {context['coupling_interval']} mpi", run_script)
-    assert context["implicit_force"] == ("couple/cfd/force/implicit" in run_script)
+    assert re.search(rf"couple/cfd couple_every {context.coupling_interval} mpi", run_script)
+    assert context.implicit_force == ("couple/cfd/force/implicit" in run_script)
     assert run_script.rstrip().endswith("run             0")
-    assert f"processors      {context['processors']}" in run_script
+    assert f"processors      {context.processors}" in run_script
 
     out = liggghts(["-in", "in.liggghts_init", "-var", "n_settle", str(SETTLE_STEPS)], case / "DEM")
     n_column = int(re.search(r"TRIMMED n_column=(\d+)", out).group(1))

@@ -19,8 +19,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cfdem_collapse.case.cfd import cfd_context
-from cfdem_collapse.case.render import DUMP_DIR, render_case
+from cfdem_collapse.case.cfd import cfd_plan
+from cfdem_collapse.case.paths import DUMP_DIR
+from cfdem_collapse.case.render import render_case
 from cfdem_collapse.output.dumps import read_frames
 from cfdem_collapse.output.foam_fields import foam_times, read_field
 from cfdem_collapse.scene import presets, scaling
@@ -71,11 +72,11 @@ def packings(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 @pytest.mark.parametrize("name", list(HARD))
 def test_hard_case_is_stable(name: str, packings: dict[str, Path], tmp_path: Path) -> None:
     scene = HARD[name]()
-    ctx = cfd_context(scene)
-    scene = scene.replace(numerics={"end_time": CFD_STEPS * ctx["dt"], "n_frames": 5})
+    ctx = cfd_plan(scene)
+    scene = scene.replace(numerics={"end_time": CFD_STEPS * ctx.dt, "n_frames": 5})
     if name == "fast-response":
         tau_p = scaling.tau_viscous(scene.d_p, scene.particles.rho_p, scene.fluid.mu_f)
-        assert tau_p == pytest.approx(ctx["dt"] / 10, rel=1e-6)
+        assert tau_p == pytest.approx(ctx.dt / 10, rel=1e-6)
     case = tmp_path / "case"
     render_case(scene, case)
     (case / "DEM/post").mkdir(parents=True, exist_ok=True)
@@ -102,10 +103,10 @@ def test_hard_case_is_stable(name: str, packings: dict[str, Path], tmp_path: Pat
         eps = read_field(cfd, "voidfraction", t)
         u = read_field(cfd, "U", t)
         assert np.isfinite(u).all()
-        assert eps.min() >= ctx["alpha_min"] - 1e-12 and eps.max() <= 1.0 + 1e-12
+        assert eps.min() >= ctx.alpha_min - 1e-12 and eps.max() <= 1.0 + 1e-12
         eps_min = min(eps_min, eps.min())
     if name == "dense":
-        assert eps_min == pytest.approx(ctx["alpha_min"])  # the case really reaches alphaMin
+        assert eps_min == pytest.approx(ctx.alpha_min)  # the case really reaches alphaMin
     log = (case / "logs/coupler.log").read_text()
     continuity = [float(x) for x in re.findall(r"continuity (\S+)", log)]
     assert len(continuity) == CFD_STEPS and max(continuity) < 1e-6

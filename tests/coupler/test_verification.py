@@ -140,11 +140,11 @@ def test_settled_bed_stays_at_rest(settled_bed: tuple[Path, object]) -> None:
     buoyancy unloads the contacts; that elastic transient, ~1e-3 m/s, decays
     over ~0.1 s and is physics, not a spurious current.)
     """
-    from cfdem_collapse.case.cfd import cfd_context
+    from cfdem_collapse.case.cfd import cfd_plan
 
     case, scene = settled_bed
-    ctx = cfd_context(scene)
-    mesh = BoxMesh(ctx["nx"], ctx["ny"], ctx["nz"], ctx["cell_size"])
+    ctx = cfd_plan(scene)
+    mesh = BoxMesh(ctx.nx, ctx.ny, ctx.nz, ctx.cell_size)
     driver = case / "CFD" / "in.gated"
     driver.write_text(
         "include ../DEM/in.liggghts_run\n"
@@ -152,28 +152,28 @@ def test_settled_bed_stays_at_rest(settled_bed: tuple[Path, object]) -> None:
         "unfix integr\n"
     )
     fluid = FluidSolver(
-        (mesh.nx, mesh.ny, mesh.nz), mesh.h, ctx["nu"], ctx["rho_f"], ctx["dt"], Boundaries.scene_box(), ddt_alpha=False
+        (mesh.nx, mesh.ny, mesh.nz), mesh.h, ctx.nu, ctx.rho_f, ctx.dt, Boundaries.scene_box(), ddt_alpha=False
     )
-    coupler = Coupler(fluid, mesh, ctx["rho_f"], ctx["nu"], ctx["alpha_min"])
+    coupler = Coupler(fluid, mesh, ctx.rho_f, ctx.nu, ctx.alpha_min)
     with Liggghts(cwd=case / "CFD", log=case / "screen.log") as dem:
         dem.file(driver)
         dem.run(0)
         for _ in range(100):
-            state = coupler.advance(dem, ctx["coupling_interval"])
+            state = coupler.advance(dem, ctx.coupling_interval)
         grains = dem.types() == 1
         v = dem.velocities()[grains]
         r = dem.radii()[grains]
     volume = 4 / 3 * np.pi * r**3
-    buoyant_weight = np.sum((scene.particles.rho_p - ctx["rho_f"]) * volume * G)
+    buoyant_weight = np.sum((scene.particles.rho_p - ctx.rho_f) * volume * G)
     fluid_force_y = np.sum(state.force[grains, 1] + state.k[grains] * (state.uf[grains, 1] - v[:, 1]))
-    archimedes = np.sum(ctx["rho_f"] * volume * G)
+    archimedes = np.sum(ctx.rho_f * volume * G)
     assert np.abs(fluid.u).max() < 1e-9  # m/s; the grains' settling velocity is ~0.1 m/s
     assert np.abs(v).max() == 0.0
     assert coupler.last_report.continuity_error < 1e-12
     # The fluid carries exactly the grains' buoyancy, so the supports carry their buoyant weight.
     assert abs(fluid_force_y - archimedes) < 1e-3 * buoyant_weight
     eps = state.eps
-    assert eps.min() >= ctx["alpha_min"] and eps.max() <= 1.0
+    assert eps.min() >= ctx.alpha_min and eps.max() <= 1.0
 
 
 # --- packed and fluidised beds (after CFDEM's ErgunTestMPI, facts 7.2) -----------------------------------

@@ -37,7 +37,7 @@ def test_one_file_and_per_frame_files_agree(dumps: Path) -> None:
     one = list(read_frames(dumps / "one_file.dump"))
     per = list(read_frames(dumps, pattern="per_frame.*.dump"))  # natural order: 200 before 1000
     assert [f.step for f in one] == [f.step for f in per] == list(range(0, 1101, 100))
-    for a, b in zip(one, per):
+    for a, b in zip(one, per, strict=True):
         order = np.argsort(a["id"])
         for name in ("x", "y", "z", "vx", "vy", "radius"):
             assert np.allclose(a[name][order], b[name], rtol=1e-5, atol=1e-12), name

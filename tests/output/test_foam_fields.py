@@ -24,7 +24,8 @@ import pytest
 from foamlib import FoamFieldFile, FoamFile
 
 from cfdem_collapse.analysis.report import analyze_case
-from cfdem_collapse.case.render import DUMP_DIR, render_case
+from cfdem_collapse.case.paths import DUMP_DIR
+from cfdem_collapse.case.render import render_case
 from cfdem_collapse.output import foam_fields as fluid
 from cfdem_collapse.output.dumps import read_frames
 from cfdem_collapse.run.solver_env import run_foam
@@ -192,7 +193,7 @@ def last(case: Path) -> fluid.FoamTime:
 def test_times_serial_and_decomposed(runs: dict[tuple[str, int], Path], scene: Scene) -> None:
     dt = DEM_STEPS_PER_CFD_STEP * scene.dt
     expected = [k * WRITE_EVERY * dt for k in range(N_STEPS // WRITE_EVERY + 1)]
-    for (fmt, n), case in runs.items():
+    for (_fmt, n), case in runs.items():
         cfd = fluid.cfd_dir(case)
         times = fluid.foam_times(cfd)
         assert np.allclose([t.time for t in times], expected, rtol=1e-10, atol=0)
@@ -297,7 +298,7 @@ def test_energy_equals_independent_sum_from_foam_to_vtk(runs: dict[tuple[str, in
     series = fluid.foam_vtk_series(cfd / "VTK")
     assert np.allclose([t for t, _ in series], energies["t"], rtol=1e-12)
     assert scene.fluid is not None
-    for (t, path), (_, row) in zip(series, energies.iterrows(), strict=True):
+    for (_t, path), (_, row) in zip(series, energies.iterrows(), strict=True):
         mesh = fluid.read_foam_vtk(path)
         assert isinstance(mesh, pyvista.UnstructuredGrid) and mesh.n_cells == 600
         cells = fluid.vtk_cell_fields(mesh)
@@ -383,7 +384,7 @@ def test_liggghts_custom_vtk_matches_text_dump(tmp_path: Path) -> None:
     text = list(read_frames(tmp_path, pattern="dump.*.txt"))
     vtk = list(fluid.read_particle_vtk_frames(tmp_path, "part_*.vtk"))
     assert [f.step for f in vtk] == [f.step for f in text] == list(range(0, 1101, 100))
-    for a, b in zip(text, vtk):
+    for a, b in zip(text, vtk, strict=True):
         order = np.argsort(b["id"])
         assert np.array_equal(a["id"], b["id"][order]) and np.array_equal(a["type"], b["type"][order])
         for name in ("x", "y", "z", "vx", "vy", "vz", "radius"):

@@ -16,7 +16,7 @@ import pytest
 from typer.testing import CliRunner
 
 from cfdem_collapse.analysis.series import grains
-from cfdem_collapse.case.render import DUMP_DIR
+from cfdem_collapse.case.paths import DUMP_DIR
 from cfdem_collapse.cli import app
 from cfdem_collapse.output.dumps import read_frames
 from cfdem_collapse.scene.definition import Scene

@@ -13,10 +13,10 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from cfdem_collapse.case.render import DUMP_DIR, render_case
+from cfdem_collapse.case.paths import DUMP_DIR, RESTART_DIR
+from cfdem_collapse.case.render import render_case
 from cfdem_collapse.cli import app
 from cfdem_collapse.output.dumps import read_frames
-from cfdem_collapse.run.runner import RESTART_DIR
 from cfdem_collapse.scene import presets
 
 

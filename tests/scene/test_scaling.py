@@ -40,7 +40,7 @@ def table_json() -> list[dict]:
 def test_scale_json_reproduces_table1(table_json: list[dict]) -> None:
     assert [row["id"] for row in table_json] == list(TABLE1)
     for row in table_json:
-        for key, expected in zip(("St", "r_rho", "Re"), TABLE1[row["id"]]):
+        for key, expected in zip(("St", "r_rho", "Re"), TABLE1[row["id"]], strict=True):
             tolerance = max(0.01 * expected, ROUNDING.get(key, {}).get(row["id"], 0.0))
             assert row[key] == pytest.approx(expected, abs=tolerance), (row["id"], key)
         for key in ("id", "regime", "d_p", "mu_f", "rho_f", "E", "t_F", "t_I", "t_V"):

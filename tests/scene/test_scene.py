@@ -83,7 +83,7 @@ def test_unknown_preset_and_field(tmp_path: Path) -> None:
 def test_cli_reports_invalid_preset() -> None:
     result = CliRunner().invoke(app, ["render", "--regime", "turbulent", "--size", "M", "--out", "x"])
     assert result.exit_code == 2
-    assert "unknown preset regime 'turbulent'" in result.output
+    assert "error: Invalid value for '--regime'" in result.output and "'turbulent' is not one of" in result.output
 
 
 def test_physics_selection_follows_regime() -> None:

@@ -1,0 +1,125 @@
+"""Where everything of a case folder lives: the one place for its paths.
+
+    scene.toml          the exact inputs (immutable once rendered)
+    manifest.json       versions, commands, wall times, status of the runs
+    run.lock            present while a `collapse run` holds the case (host, pid)
+    logs/               one log per command
+    DEM/                in.liggghts_init (packing), in.liggghts_run (release)
+    DEM/post/           packing.restart, restart/ (run.<step>.restart and the
+                        CFDEM checkpoint liggghts.restartCFDEM), dumps/
+    CFD/                OpenFOAM case (immersed scenes only)
+    post/, figures/     what `collapse analyze` writes
+    archive/<time>/     earlier runs' outputs (`collapse run --force`)
+
+Render (the templates get these paths relative to DEM/ or CFD/), the runner,
+the built-in coupler and the analysis all read them from here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+SCENE = Path("scene.toml")
+MANIFEST = Path("manifest.json")
+LOCK = Path("run.lock")
+LOGS = Path("logs")
+DEM = Path("DEM")
+CFD = Path("CFD")
+DEM_POST = DEM / "post"
+DUMP_DIR = DEM_POST / "dumps"
+RESTART_DIR = DEM_POST / "restart"
+PACKING = DEM_POST / "packing.restart"
+#: The DEM checkpoint cfdemSolverPiso writes at every CFD write time (CFD/constant/liggghtsCommands,
+#: CFDEMcoupling's writeLiggghts model); the built-in coupler writes the same file.
+CFDEM_CHECKPOINT = RESTART_DIR / "liggghts.restartCFDEM"
+#: Release-run restarts: RESTART_DIR / run.<step>.restart.
+RESTART_PATTERN = "run.*.restart"
+DUMP_PATTERN = "dump.*.liggghts"
+POST = Path("post")
+FIGURES = Path("figures")
+ARCHIVE = Path("archive")
+#: Environment variable that makes the coupled DEM script start from CFDEM_CHECKPOINT, not the packing.
+RESUME_ENV = "CFDEM_COLLAPSE_RESUME"
+#: What a run produces (moved to archive/ by --force; the packing and the mesh are kept).
+RUN_OUTPUTS = (DUMP_DIR, RESTART_DIR, LOGS, POST, FIGURES, MANIFEST)
+
+
+def from_dem(path: Path) -> str:
+    """A case path as the release script sees it when LIGGGHTS runs in DEM/."""
+    return str(path.relative_to(DEM))
+
+
+def from_cfd(path: Path) -> str:
+    """A case path as seen from CFD/, where cfdemSolverPiso (and the built-in coupler) run LIGGGHTS."""
+    return str(Path("..") / path)
+
+
+@dataclass(frozen=True)
+class CasePaths:
+    """The paths of one case folder."""
+
+    root: Path
+
+    def __truediv__(self, relative: Path | str) -> Path:
+        return self.root / relative
+
+    @property
+    def scene(self) -> Path:
+        return self.root / SCENE
+
+    @property
+    def manifest(self) -> Path:
+        return self.root / MANIFEST
+
+    @property
+    def lock(self) -> Path:
+        return self.root / LOCK
+
+    @property
+    def logs(self) -> Path:
+        return self.root / LOGS
+
+    @property
+    def dem(self) -> Path:
+        return self.root / DEM
+
+    @property
+    def cfd(self) -> Path:
+        return self.root / CFD
+
+    @property
+    def dumps(self) -> Path:
+        return self.root / DUMP_DIR
+
+    @property
+    def restart_dir(self) -> Path:
+        return self.root / RESTART_DIR
+
+    @property
+    def packing(self) -> Path:
+        return self.root / PACKING
+
+    @property
+    def cfdem_checkpoint(self) -> Path:
+        return self.root / CFDEM_CHECKPOINT
+
+    @property
+    def post(self) -> Path:
+        return self.root / POST
+
+    @property
+    def figures(self) -> Path:
+        return self.root / FIGURES
+
+    @property
+    def archive(self) -> Path:
+        return self.root / ARCHIVE
+
+    def log(self, name: str, attempt: int = 0) -> Path:
+        """logs/<name>.log, or logs/<name>.<attempt>.log for a command run again (resume)."""
+        return self.logs / f"{name}{f'.{attempt}' if attempt else ''}.log"
+
+    def restarts(self) -> list[Path]:
+        """The release run's restart files, oldest first."""
+        return sorted(self.restart_dir.glob(RESTART_PATTERN), key=lambda p: int(p.name.split(".")[1]))
