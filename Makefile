@@ -5,7 +5,7 @@ VENV := .venv
 APT_PACKAGES := liggghts libliggghts3 openfoam openmpi-bin
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: setup demo test bench
+.PHONY: setup demo check test bench
 
 # Debian solvers: installed only if one of them is missing.
 .stamp-apt:
@@ -32,6 +32,12 @@ demo: setup
 		else $(VENV)/bin/collapse run --regime $$regime --size M --resolution 10 --out $$case \
 			$$( [ -f $$case/manifest.json ] && echo --resume ); fi; \
 		$(VENV)/bin/collapse analyze $$case; done
+
+# Lint, format and types: what CI checks before the tests (configuration in pyproject.toml).
+check: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
 
 # Two sessions: tests that host libliggghts in-process (it links Debian's VTK 9.1) never share a
 # process with pyvista (PyPI's VTK 9.7).

@@ -108,7 +108,7 @@ def profile(frame: Frame, scene: Scene) -> Profile:
     for i in touching:
         if i > run + FRONT_GAP:
             break
-        run = i + 1
+        run = int(i) + 1
     in_run = (ix < run) & (iy < np.maximum(n_dense[ix], 1))
     front = float(np.max(x[in_run] + r[in_run])) if in_run.any() else 0.0
     at_wall = in_run & (x < d)  # the first grain diameter off the wall

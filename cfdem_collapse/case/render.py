@@ -112,7 +112,8 @@ class DemPlan:
 
 def _primes_above(start: int, count: int) -> list[int]:
     """`count` primes above `start` (LIGGGHTS wants distinct prime seeds > 10000)."""
-    out, n = [], start
+    out: list[int] = []
+    n = start
     while len(out) < count:
         n += 1
         if n % 2 and all(n % k for k in range(3, math.isqrt(n) + 1, 2)):

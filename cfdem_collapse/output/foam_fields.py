@@ -34,7 +34,7 @@ from __future__ import annotations
 import json
 import math
 import re
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -146,7 +146,7 @@ def _cell_count(polymesh: Path) -> int:
 @lru_cache(maxsize=64)
 def _cell_count_of(owner_file: Path, _mtime: int) -> int:
     polymesh = owner_file.parent
-    note = str(FoamFile(polymesh / "owner")["FoamFile"].get("note", ""))
+    note = str(_header(FoamFile(polymesh / "owner")).get("note", ""))
     if match := _N_CELLS.search(note):
         return int(match.group(1))
     owner = np.asarray(FoamFile(polymesh / "owner")[None])
@@ -243,8 +243,16 @@ def cell_volumes(cfd: Path, decomposed: bool = False) -> np.ndarray:
 # --- fields -------------------------------------------------------------------
 
 
+def _header(file: FoamFile) -> Mapping[str, object]:
+    """The FoamFile header dictionary of an OpenFOAM file."""
+    header = file["FoamFile"]
+    if not isinstance(header, Mapping):
+        raise FluidOutputError(f"{file.path}: no FoamFile header dictionary")
+    return header
+
+
 def _components(file: FoamFieldFile) -> int:
-    kind = str(file["FoamFile"]["class"])
+    kind = str(_header(file).get("class"))
     match = re.fullmatch(r"vol(\w+)Field", kind)
     if not match or match.group(1) not in _COMPONENTS:
         raise FluidOutputError(f"{file.path}: class {kind!r} is not a volume field")
@@ -393,7 +401,7 @@ def read_foam_vtk(path: Path | str) -> pyvista.UnstructuredGrid:
     """
     import pyvista
 
-    data = pyvista.read(str(path))
+    data: pyvista.DataSet | pyvista.MultiBlock | None = pyvista.read(str(path))
     if isinstance(data, pyvista.MultiBlock):
         if "internal" not in data.keys():  # noqa: SIM118 (MultiBlock.__contains__ tests blocks, not names)
             raise FluidOutputError(f"{path}: multiblock without an 'internal' block: {data.keys()}")

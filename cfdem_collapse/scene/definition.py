@@ -199,7 +199,7 @@ class Scene:
         changes: dict[str, Any] = {}
         for key, value in sections.items():
             current = getattr(self, key)
-            if isinstance(value, dict) and dataclasses.is_dataclass(current):
+            if isinstance(value, dict) and dataclasses.is_dataclass(current) and not isinstance(current, type):
                 changes[key] = dataclasses.replace(current, **value)
             else:
                 changes[key] = value
@@ -330,11 +330,14 @@ def validate(scene: Scene) -> None:
     _require(p.poisson_ratio < 0.5, "particles.poisson_ratio", p.poisson_ratio, "must be < 0.5")
     _require(p.restitution <= 1, "particles.restitution", p.restitution, "must be in (0, 1]")
     if scene.fluid is not None:
-        f = scene.fluid
-        _require(f.rho_f > 0, "fluid.rho_f", f.rho_f, "must be > 0")
-        _require(f.mu_f > 0, "fluid.mu_f", f.mu_f, "must be > 0 for a scene with a fluid")
+        fluid = scene.fluid
+        _require(fluid.rho_f > 0, "fluid.rho_f", fluid.rho_f, "must be > 0")
+        _require(fluid.mu_f > 0, "fluid.mu_f", fluid.mu_f, "must be > 0 for a scene with a fluid")
         _require(
-            f.rho_f < p.rho_p, "fluid.rho_f", f.rho_f, f"must be < particles.rho_p = {p.rho_p!r} (grains must sink)"
+            fluid.rho_f < p.rho_p,
+            "fluid.rho_f",
+            fluid.rho_f,
+            f"must be < particles.rho_p = {p.rho_p!r} (grains must sink)",
         )
     # The column, and the pour that builds it, must fit inside the box.
     _require(c.l_i < d.L, "column.l_i", c.l_i, f"must be < domain.L = {d.L!r} (column longer than the box)")

@@ -33,7 +33,7 @@ class Size(StrEnum):
 #: Particle diameters of the three sizes (J19 Table 1).
 SIZES = {Size.L: 5e-3, Size.M: 1e-3, Size.S: 0.2e-3}
 #: Medium-size reference values (J19 Table 1, d_p = 1 mm).
-D_REF = SIZES["M"]
+D_REF = SIZES[Size.M]
 E_REF = 2.5e8
 #: Air at room temperature: rho = 1.2 kg/m^3, mu = 1.8e-5 Pa s.
 AIR = Fluid(rho_f=1.2, mu_f=1.8e-5)
