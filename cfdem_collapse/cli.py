@@ -189,13 +189,13 @@ def run(
     else:
         scene, rendered = load_case(case), True
     chosen = choose_engine(scene, engine)
-    commands = engine_commands(case, scene, chosen, n_procs, resume, dry_run=dry_run)
     if dry_run:
         typer.echo(f"engine: {chosen}")
-        for command in commands:
+        for command in engine_commands(case, scene, chosen, n_procs, resume, dry_run=True):
             typer.echo(command.shell())
         return
     if not rendered:
+        engine_commands(case, scene, chosen, n_procs, resume)  # a refused run of a preset renders nothing
         render_case(scene, case)
     manifest = run_case(case, chosen, n_procs, resume, force, err)
     out.print(f"{case}: finished in {manifest.data['wall_time']:.1f} s; analyse with `collapse analyze {case}`")

@@ -313,14 +313,15 @@ ProgressHook = Callable[[float, float], None]
 def _execute(command: Command, log: Path, on_progress: ProgressHook) -> tuple[int, dict[str, str]]:
     """Run one command, teeing its output to `log`; returns (exit status, solver versions in its banner)."""
     versions: dict[str, str] = {}
-    with open(log, "w") as sink:
+    with open(log, "w", encoding="utf-8") as sink:
         process = subprocess.Popen(
             command.argv,
             cwd=command.cwd,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
-            text=True,
+            encoding="utf-8",
+            errors="replace",  # LIGGGHTS can print stray bytes when it stops on an error
             env={**foam_env(), "PWD": str(command.cwd.resolve()), **command.env},
             start_new_session=True,
         )

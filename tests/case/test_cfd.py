@@ -18,9 +18,10 @@ import pytest
 
 from cfdem_collapse.case import cfd as cfd_case
 from cfdem_collapse.case.cfd import cfd_plan, render_cfd
-from cfdem_collapse.run.solver_env import foam_env, run_foam
+from cfdem_collapse.run.solver_env import foam_env
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Fluid, Scene
+from tests.conftest import foam
 
 RESOLUTION = 10
 FLUID_PRESETS = [(regime, size) for regime in ("inertial", "viscous") for size in ("L", "M", "S")]
@@ -98,13 +99,6 @@ CYCLICS = ("front", "back")
 
 
 # --- helpers ------------------------------------------------------------------
-
-
-def foam(case: Path, *args: str) -> str:
-    """Run an OpenFOAM utility in `case`; fail the test with its output unless it exits 0."""
-    result = run_foam(list(args), case)
-    assert result.returncode == 0, f"{' '.join(args)} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
-    return result.stdout
 
 
 def value(case: Path, file: str, entry: str) -> str:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import os
 import re
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -24,16 +23,11 @@ from cfdem_collapse.case.paths import DUMP_DIR
 from cfdem_collapse.case.render import render_case
 from cfdem_collapse.output.dumps import read_frames
 from cfdem_collapse.scene import presets
+from tests.conftest import liggghts
 
 FLUID_PRESETS = [(regime, size) for regime in ("inertial", "viscous") for size in ("L", "M", "S")]
 SETTLE_STEPS = 3000
 STANDALONE_STEPS = 400
-
-
-def liggghts(args: list[str], cwd: Path) -> str:
-    result = subprocess.run(["liggghts", *args], cwd=cwd, capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stdout[-3000:]
-    return result.stdout
 
 
 @pytest.mark.parametrize(("regime", "size"), FLUID_PRESETS)
@@ -50,13 +44,13 @@ def test_dem_scripts_run_in_liggghts(tmp_path: Path, regime: str, size: str) -> 
     assert run_script.rstrip().endswith("run             0")
     assert f"processors      {context.processors}" in run_script
 
-    out = liggghts(["-in", "in.liggghts_init", "-var", "n_settle", str(SETTLE_STEPS)], case / "DEM")
+    out = liggghts(case / "DEM", "-in", "in.liggghts_init", "-var", "n_settle", str(SETTLE_STEPS))
     n_column = int(re.search(r"TRIMMED n_column=(\d+)", out).group(1))
     assert (case / "DEM/post/packing.restart").stat().st_size > 0
 
     driver = case / "CFD" / "in.standalone"
     driver.write_text(f"include ../DEM/in.liggghts_run\nrun {STANDALONE_STEPS}\n")
-    out = liggghts(["-in", "in.standalone"], case / "CFD")
+    out = liggghts(case / "CFD", "-in", "in.standalone")
     assert "ERROR" not in out
     frames = [grains(f) for f in read_frames(case / DUMP_DIR)]
     assert len(frames[0]) == len(frames[-1]) == n_column
@@ -70,20 +64,17 @@ def test_coupled_resume_starts_from_the_cfdem_checkpoint(tmp_path: Path) -> None
     scene = presets.preset("inertial", "M", 6)
     case = tmp_path / "IM"
     render_case(scene, case)
-    liggghts(["-in", "in.liggghts_init", "-var", "n_settle", str(SETTLE_STEPS)], case / "DEM")
+    liggghts(case / "DEM", "-in", "in.liggghts_init", "-var", "n_settle", str(SETTLE_STEPS))
     # What cfdemSolverPiso's writeLiggghts does at a write time: write_restart <path>/<writeName>.
     driver = case / "CFD" / "in.first"
     driver.write_text(
         f"include ../DEM/in.liggghts_run\nrun {STANDALONE_STEPS}\n"
         "write_restart ../DEM/post/restart/liggghts.restartCFDEM\n"
     )
-    liggghts(["-in", "in.first"], case / "CFD")
+    liggghts(case / "CFD", "-in", "in.first")
     again = case / "CFD" / "in.again"
     again.write_text("include ../DEM/in.liggghts_run\nrun 10\n")
     env = {**os.environ, "CFDEM_COLLAPSE_RESUME": "1"}
-    result = subprocess.run(
-        ["liggghts", "-in", "in.again"], cwd=case / "CFD", env=env, capture_output=True, text=True, timeout=120
-    )
-    assert result.returncode == 0, result.stdout[-2000:]
-    first_row = re.search(r"^\s+Step.*\n\s+(\d+)\s", result.stdout, re.M)
+    out = liggghts(case / "CFD", "-in", "in.again", env=env)
+    first_row = re.search(r"^\s+Step.*\n\s+(\d+)\s", out, re.M)
     assert int(first_row.group(1)) == STANDALONE_STEPS

@@ -31,15 +31,7 @@ from cfdem_collapse.coupler.fluid import (
     Wall,
     blockmesh_dict,
 )
-from cfdem_collapse.run.solver_env import run_foam
-
-_HDR = "FoamFile\n{{\n    version 2.0;\n    format ascii;\n    class {cls};\n    object {obj};\n}}\n"
-
-
-def _foam(args: list[str], case: Path) -> str:
-    r = run_foam(args, case)
-    assert r.returncode == 0, f"{args[0]} failed:\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
-    return r.stdout
+from tests.conftest import foam, foam_header
 
 
 def _pimple_case(
@@ -51,7 +43,7 @@ def _pimple_case(
     (case / "system/blockMeshDict").write_text(blockmesh_dict(shape, h, bc))
     end = dt * n_steps
     (case / "system/controlDict").write_text(
-        _HDR.format(cls="dictionary", obj="controlDict")
+        foam_header("controlDict", "dictionary")
         + f"""
 application pimpleFoam; startFrom startTime; startTime 0; stopAt endTime; endTime {end!r};
 deltaT {dt!r}; writeControl timeStep; writeInterval {n_write}; purgeWrite 0; writeFormat ascii;
@@ -60,7 +52,7 @@ adjustTimeStep no;
 """
     )
     (case / "system/fvSchemes").write_text(
-        _HDR.format(cls="dictionary", obj="fvSchemes")
+        foam_header("fvSchemes", "dictionary")
         + f"""
 ddtSchemes {{ default Euler; }}
 gradSchemes {{ default Gauss linear; }}
@@ -71,7 +63,7 @@ snGradSchemes {{ default corrected; }}
 """
     )
     (case / "system/fvSolution").write_text(
-        _HDR.format(cls="dictionary", obj="fvSolution")
+        foam_header("fvSolution", "dictionary")
         + f"""
 solvers
 {{
@@ -84,14 +76,14 @@ PIMPLE {{ momentumPredictor yes; nOuterCorrectors 1; nCorrectors {n_corr}; nNonO
 """
     )
     (case / "constant/transportProperties").write_text(
-        _HDR.format(cls="dictionary", obj="transportProperties") + f"transportModel Newtonian;\nnu {nu!r};\n"
+        foam_header("transportProperties", "dictionary") + f"transportModel Newtonian;\nnu {nu!r};\n"
     )
     (case / "constant/turbulenceProperties").write_text(
-        _HDR.format(cls="dictionary", obj="turbulenceProperties") + "simulationType laminar;\n"
+        foam_header("turbulenceProperties", "dictionary") + "simulationType laminar;\n"
     )
     if any(g):  # body force per unit mass, fully explicit (Su), everywhere
         (case / "constant/fvOptions").write_text(
-            _HDR.format(cls="dictionary", obj="fvOptions")
+            foam_header("fvOptions", "dictionary")
             + f"""
 bodyForce
 {{
@@ -120,15 +112,15 @@ bodyForce
                 pb.append(f"{name} {{ type fixedValue; value uniform {b.p!r}; }}")
     body = "\nboundaryField\n{\n"
     (case / "0/U").write_text(
-        _HDR.format(cls="volVectorField", obj="U") + "dimensions [0 1 -1 0 0 0 0];\n"
+        foam_header("U", "volVectorField") + "dimensions [0 1 -1 0 0 0 0];\n"
         "internalField uniform (0 0 0);" + body + "\n".join(ub) + "\n}\n"
     )
     (case / "0/p").write_text(
-        _HDR.format(cls="volScalarField", obj="p") + "dimensions [0 2 -2 0 0 0 0];\n"
+        foam_header("p", "volScalarField") + "dimensions [0 2 -2 0 0 0 0];\n"
         "internalField uniform 0;" + body + "\n".join(pb) + "\n}\n"
     )
-    _foam(["blockMesh"], case)
-    _foam(["pimpleFoam"], case)
+    foam(case, "blockMesh")
+    foam(case, "pimpleFoam")
     return case
 
 
@@ -430,26 +422,26 @@ def test_write_openfoam_read_by_openfoam(tmp_path: Path) -> None:
     (case / "constant").mkdir()
     (case / "system/blockMeshDict").write_text(blockmesh_dict(shape, h, bc))
     (case / "system/controlDict").write_text(
-        _HDR.format(cls="dictionary", obj="controlDict")
+        foam_header("controlDict", "dictionary")
         + """
 application pimpleFoam; startFrom latestTime; startTime 0; stopAt endTime; endTime 1; deltaT 1;
 writeControl timeStep; writeInterval 1;
 """
     )
     (case / "system/fvSchemes").write_text(
-        _HDR.format(cls="dictionary", obj="fvSchemes")
+        foam_header("fvSchemes", "dictionary")
         + """
 ddtSchemes { default Euler; } gradSchemes { default Gauss linear; } divSchemes { default none; }
 laplacianSchemes { default Gauss linear corrected; } interpolationSchemes { default linear; }
 snGradSchemes { default corrected; }
 """
     )
-    (case / "system/fvSolution").write_text(_HDR.format(cls="dictionary", obj="fvSolution") + "solvers {}\n")
-    _foam(["blockMesh"], case)
+    (case / "system/fvSolution").write_text(foam_header("fvSolution", "dictionary") + "solvers {}\n")
+    foam(case, "blockMesh")
     solver.write_openfoam(case / "0.1")
-    _foam(["postProcess", "-time", "0.1", "-func", "writeCellCentres"], case)
-    _foam(["postProcess", "-time", "0.1", "-func", "mag(U)"], case)
-    _foam(["foamToVTK", "-time", "0.1"], case)
+    foam(case, "postProcess", "-time", "0.1", "-func", "writeCellCentres")
+    foam(case, "postProcess", "-time", "0.1", "-func", "mag(U)")
+    foam(case, "foamToVTK", "-time", "0.1")
     assert list((case / "VTK").glob("*.vt*"))
     t = FoamCase(case)[0.1]
     C = _foam_cells(t["C"].internal_field, shape)

@@ -9,10 +9,9 @@ before anything runs.
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,10 +25,10 @@ from cfdem_collapse.output.dumps import read_frames
 from cfdem_collapse.output.foam_fields import foam_times, read_field
 from cfdem_collapse.scene import presets, scaling
 from cfdem_collapse.scene.definition import Scene
+from tests.conftest import collapse, liggghts
 
 RESOLUTION = 6
 CFD_STEPS = 150
-COLLAPSE = str(Path(sys.executable).with_name("collapse"))
 
 
 def fast_response() -> Scene:
@@ -61,10 +60,7 @@ def packings(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     out = {}
     for key, scene in (("VS", HARD["VS"]()), ("VL", HARD["VL"]()), ("M", fast_response())):
         render_case(scene, root / key)
-        result = subprocess.run(
-            ["liggghts", "-in", "in.liggghts_init"], cwd=root / key / "DEM", capture_output=True, text=True, timeout=600
-        )
-        assert result.returncode == 0, result.stdout[-2000:]
+        liggghts(root / key / "DEM", "-in", "in.liggghts_init")
         out[key] = root / key / "DEM/post/packing.restart"
     return out
 
@@ -81,11 +77,11 @@ def test_hard_case_is_stable(name: str, packings: dict[str, Path], tmp_path: Pat
     render_case(scene, case)
     (case / "DEM/post").mkdir(parents=True, exist_ok=True)
     shutil.copy(packings[PACKING_OF[name]], case / "DEM/post/packing.restart")
-    result = subprocess.run(
-        [COLLAPSE, "run", str(case), "--engine", "builtin"], capture_output=True, text=True, timeout=900
-    )
+    result = collapse("run", str(case), "--engine", "builtin")
     assert result.returncode == 0, result.stderr[-3000:]
-    result = subprocess.run([COLLAPSE, "analyze", str(case)], capture_output=True, text=True, timeout=300)
+    versions = json.loads((case / "manifest.json").read_text())["versions"]
+    assert versions["openfoam"].startswith("OPENFOAM=1912")  # from blockMesh's banner
+    result = collapse("analyze", str(case))
     assert result.returncode == 0, result.stderr[-3000:]
 
     frames = list(read_frames(case / DUMP_DIR))
@@ -117,9 +113,7 @@ def test_unstable_scene_is_refused_before_running(tmp_path: Path) -> None:
     toml = scene.to_toml().replace("[numerics]\n", f"[numerics]\ndt = {3 * scene.step_limit.limit}\n")
     path = tmp_path / "unstable.toml"
     path.write_text(toml)
-    result = subprocess.run(
-        [COLLAPSE, "run", "--scene", str(path), "--out", str(tmp_path / "c")], capture_output=True, text=True
-    )
+    result = collapse("run", "--scene", str(path), "--out", str(tmp_path / "c"))
     assert result.returncode == 2
     assert "numerics.dt" in result.stderr and "stability limit" in result.stderr and "Rayleigh" in result.stderr
     assert not (tmp_path / "c").exists()

@@ -21,7 +21,7 @@ from cfdem_collapse.coupler.dem_library import Liggghts
 from cfdem_collapse.coupler.engine import Coupler
 from cfdem_collapse.coupler.fluid import Boundaries, FluidSolver
 from cfdem_collapse.coupler.models import BoxMesh
-from tests.liggghts_snippets import granular_box, hertz
+from tests.conftest import granular_box, hertz, liggghts
 
 #: These tests host libliggghts in the test process. It links Debian's VTK 9.1, whose symbols clash
 #: with the PyPI VTK that pyvista loads (a segfault in whichever comes second), so they run in a
@@ -210,8 +210,7 @@ write_restart bed.restart
 def bed(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("ergun")
     (folder / "in.bed").write_text(bed_script(1600))
-    result = subprocess.run(["liggghts", "-in", "in.bed"], cwd=folder, capture_output=True, text=True, timeout=600)
-    assert result.returncode == 0, result.stdout[-2000:]
+    liggghts(folder, "-in", "in.bed")
     return folder
 
 

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from cfdem_collapse.output.dumps import DumpFormatError, read_frames
-from tests.liggghts_snippets import free_grains
+from tests.conftest import free_grains, liggghts
 
 # Eight grains falling freely from rest for 400 steps, dumped three ways.
 SCRIPT = (
@@ -28,8 +27,7 @@ run 1100
 def dumps(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("dumps")
     (folder / "in.test").write_text(SCRIPT)
-    result = subprocess.run(["liggghts", "-in", "in.test"], cwd=folder, capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stdout[-2000:]
+    liggghts(folder, "-in", "in.test")
     return folder
 
 

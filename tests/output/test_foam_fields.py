@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -28,23 +27,15 @@ from cfdem_collapse.case.paths import DUMP_DIR
 from cfdem_collapse.case.render import render_case
 from cfdem_collapse.output import foam_fields as fluid
 from cfdem_collapse.output.dumps import read_frames
-from cfdem_collapse.run.solver_env import run_foam
 from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.scene.presets import preset
-from tests.liggghts_snippets import free_grains
+from tests.conftest import foam, foam_header, free_grains, liggghts
 
 RESOLUTION = 6  # 15 x 8 x 5 = 600 cells of 2 mm
 LID = 0.05  # m/s, lid (top wall) speed of the cavity runs
 #: Cavity CFD step in DEM steps of the scene, so that frame and CFD times coincide.
 DEM_STEPS_PER_CFD_STEP = 1000
 N_STEPS, WRITE_EVERY = 50, 10
-HEADER = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class dictionary;\n    object %s;\n}\n"
-
-
-def foam(args: list[str], case: Path) -> str:
-    result = run_foam(args, case, timeout=120)
-    assert result.returncode == 0, f"{args}: {result.stdout[-3000:]}\n{result.stderr[-2000:]}"
-    return result.stdout
 
 
 def pimple_case(
@@ -79,7 +70,7 @@ def pimple_case(
         shutil.copy(rendered / "CFD" / rel, cfd / rel)
     shutil.copy(rendered / "scene.toml", dest / "scene.toml")
     (cfd / "system/controlDict").write_text(
-        HEADER % "controlDict"
+        foam_header("controlDict")
         + f"""
 application     pimpleFoam;
 startFrom       startTime;
@@ -110,7 +101,7 @@ functions
     )
     # tight tolerances: serial and decomposed runs then agree to ~1e-12
     (cfd / "system/fvSolution").write_text(
-        HEADER % "fvSolution"
+        foam_header("fvSolution")
         + """
 solvers
 {
@@ -126,7 +117,7 @@ PIMPLE
 """
     )
     (cfd / "system/decomposeParDict").write_text(
-        HEADER % "decomposeParDict"
+        foam_header("decomposeParDict")
         + f"""
 numberOfSubdomains {n_procs};
 method simple;
@@ -150,12 +141,12 @@ simpleCoeffs {{ n ({n_procs} 1 1); delta 0.001; }}
     if nu is not None:
         dimensions = FoamFile.DimensionSet(length=2, time=-1)
         FoamFile(cfd / "constant/transportProperties")["nu"] = FoamFile.Dimensioned(nu, dimensions, "nu")
-    foam(["blockMesh"], cfd)
+    foam(cfd, "blockMesh")
     if n_procs == 1:
-        foam(["pimpleFoam"], cfd)
+        foam(cfd, "pimpleFoam")
     else:
-        foam(["decomposePar"], cfd)
-        foam(["mpirun", "-np", str(n_procs), "pimpleFoam", "-parallel"], cfd)  # no reconstructPar
+        foam(cfd, "decomposePar")
+        foam(cfd, "mpirun", "-np", str(n_procs), "pimpleFoam", "-parallel")  # no reconstructPar
     return dest
 
 
@@ -227,8 +218,8 @@ def test_binary_and_ascii_agree(runs: dict[tuple[str, int], Path], tmp_path: Pat
     copy = tmp_path / "converted"
     shutil.copytree(ascii_case, copy)
     cfd = copy / "CFD"
-    foam(["foamDictionary", "system/controlDict", "-entry", "writeFormat", "-set", "binary"], cfd)
-    foam(["foamFormatConvert", "-time", last(copy).name], cfd)
+    foam(cfd, "foamDictionary", "system/controlDict", "-entry", "writeFormat", "-set", "binary")
+    foam(cfd, "foamFormatConvert", "-time", last(copy).name)
     assert FoamFieldFile(cfd / last(copy).name / "U")["FoamFile"]["format"] == "binary"
     converted = fluid.read_fields(cfd, last(copy))
     for name in a:
@@ -270,7 +261,7 @@ def test_cell_volumes_match_openfoam_and_scene(runs: dict[tuple[str, int], Path]
         assert math.isclose(volumes.sum(), length * height * width, rel_tol=1e-12)
     copy = tmp_path / "case"
     shutil.copytree(runs["ascii", 1], copy)
-    foam(["postProcess", "-func", "writeCellVolumes", "-time", "0"], copy / "CFD")
+    foam(copy / "CFD", "postProcess", "-func", "writeCellVolumes", "-time", "0")
     openfoam = FoamFieldFile(copy / "CFD" / "0" / "V").internal_field
     assert np.allclose(fluid.cell_volumes(copy / "CFD"), openfoam, rtol=1e-10)
 
@@ -293,7 +284,7 @@ def test_energy_equals_independent_sum_from_foam_to_vtk(runs: dict[tuple[str, in
 
     case = runs["ascii", 1]
     cfd = fluid.cfd_dir(case)
-    foam(["foamToVTK"], cfd)  # XML: VTK/CFD_<index>.vtm + CFD_<index>/internal.vtu (v1912 default)
+    foam(cfd, "foamToVTK")  # XML: VTK/CFD_<index>.vtm + CFD_<index>/internal.vtu (v1912 default)
     energies = fluid.fluid_energies(case)
     series = fluid.foam_vtk_series(cfd / "VTK")
     assert np.allclose([t for t, _ in series], energies["t"], rtol=1e-12)
@@ -312,8 +303,8 @@ def test_energy_equals_independent_sum_from_foam_to_vtk(runs: dict[tuple[str, in
 def test_foam_to_vtk_xml_and_legacy_match_time_directories(runs: dict[tuple[str, int], Path]) -> None:
     case = runs["binary", 1]
     cfd = fluid.cfd_dir(case)
-    foam(["foamToVTK", "-name", "VTKxml"], cfd)
-    foam(["foamToVTK", "-legacy", "-name", "VTKlegacy"], cfd)
+    foam(cfd, "foamToVTK", "-name", "VTKxml")
+    foam(cfd, "foamToVTK", "-legacy", "-name", "VTKlegacy")
     xml, legacy = fluid.foam_vtk_series(cfd / "VTKxml"), fluid.foam_vtk_series(cfd / "VTKlegacy")
     assert [p.suffix for _, p in xml] == [".vtm"] * 6 and [p.suffix for _, p in legacy] == [".vtk"] * 6
     times = fluid.foam_times(cfd)
@@ -360,19 +351,17 @@ run {steps}
 """
 
 
-def liggghts(folder: Path, **values: object) -> None:
+def fall(folder: Path, **values: object) -> None:
+    """The free fall of GRAINS in `folder`, with its dumps."""
     folder.mkdir(parents=True, exist_ok=True)
     dt = values.pop("dt")
     (folder / "in.test").write_text(GRAINS.format(lattice=free_grains(dt), **values))  # type: ignore[arg-type]
-    result = subprocess.run(
-        ["liggghts", "-in", "in.test"], cwd=folder, capture_output=True, text=True, timeout=120, check=False
-    )
-    assert result.returncode == 0, result.stdout[-2000:]
+    liggghts(folder, "-in", "in.test")
 
 
 def test_liggghts_custom_vtk_matches_text_dump(tmp_path: Path) -> None:
     """dump custom/vtk (legacy POLYDATA, read by pyvista) and dump custom of the same free fall agree."""
-    liggghts(
+    fall(
         tmp_path,
         dt=1e-5,
         every=100,
@@ -400,7 +389,7 @@ def test_series_gets_fluid_energies_at_frame_times(
     """analyze_case: Ekx_f, Eky_f in series.csv where CFD output exists (serial or decomposed), absent otherwise."""
     every = DEM_STEPS_PER_CFD_STEP * WRITE_EVERY  # a frame per CFD write, as in a coupled run
     dumps = tmp_path / "dumps"
-    liggghts(
+    fall(
         dumps,
         dt=scene.dt,
         every=every,

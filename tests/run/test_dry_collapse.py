@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
+import cfdem_collapse
 from cfdem_collapse.analysis.series import grains
 from cfdem_collapse.case.paths import DUMP_DIR
 from cfdem_collapse.cli import app
@@ -55,6 +56,8 @@ def test_outputs_and_manifest(case: Path, scene: Scene, series: pd.DataFrame) ->
     manifest = json.loads((case / "manifest.json").read_text())
     assert manifest["status"] == "finished"
     assert manifest["versions"]["liggghts"].startswith("LIGGGHTS-PUBLIC 3.8")
+    assert manifest["versions"]["cfdem_collapse"] == cfdem_collapse.__version__
+    assert "openfoam" not in manifest["versions"]  # a dry scene runs no OpenFOAM utility
     assert [c["name"] for c in manifest["commands"]] == ["packing", "release"]
     assert all(c["exit_status"] == 0 and c["wall_time"] > 0 for c in manifest["commands"])
     assert not (case / "CFD").exists()  # a dry scene gets no fluid mesh

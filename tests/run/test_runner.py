@@ -14,10 +14,11 @@ import pytest
 from typer.testing import CliRunner
 
 from cfdem_collapse.case.paths import DUMP_DIR, RESTART_DIR
-from cfdem_collapse.case.render import render_case
+from cfdem_collapse.case.render import dem_plan, render_case
 from cfdem_collapse.cli import app
 from cfdem_collapse.output.dumps import read_frames
 from cfdem_collapse.scene import presets
+from tests.conftest import collapse
 
 
 def tiny_scene():
@@ -25,11 +26,6 @@ def tiny_scene():
     return presets.preset("free-fall", "M", 6).replace(
         name="tiny", particles={"youngs_modulus": 2.5e6}, numerics={"end_time": 0.06, "n_frames": 12}
     )
-
-
-def collapse(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    exe = Path(sys.executable).with_name("collapse")
-    return subprocess.run([str(exe), *args], capture_output=True, text=True, env=env, timeout=600)
 
 
 @pytest.fixture(scope="module")
@@ -59,17 +55,34 @@ def test_missing_solver_is_named(tmp_path: Path) -> None:
     assert "liggghts not found on PATH" in result.stderr and "apt-get install liggghts" in result.stderr
 
 
-def test_failing_solver_keeps_outputs(packed: Path, tmp_path: Path) -> None:
+def test_solver_failing_mid_run_reports_its_log_and_stays_resumable(packed: Path, tmp_path: Path) -> None:
+    """The release script runs a few restart intervals, then hits a command LIGGGHTS does not know."""
     case = copy_case(packed, tmp_path / "broken")
     script = case / "DEM/in.liggghts_run"
-    script.write_text(script.read_text().replace("\nrun ", "\nrun_not_a_command ", 1))
+    original = script.read_text()
+    first_steps = 3 * dem_plan(tiny_scene()).restart_interval + 1
+    script.write_text(original.replace("\nrun ", f"\nrun {first_steps}\nnot_a_command\nrun ", 1))
     result = collapse("run", str(case))
-    assert result.returncode != 0
-    assert "release failed" in result.stderr and "logs/release.log" in result.stderr
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()  # progress lines, then the error and the log's last lines
+    at = next(i for i, line in enumerate(lines) if line.startswith("error: "))
+    first, tail = lines[at], lines[at + 1 :]
+    assert first.startswith("error: release failed (exit 1)") and "logs/release.log" in first and "--resume" in first
+    assert any("Unknown command: not_a_command" in line for line in tail)  # the log's last lines follow
+    assert "Traceback" not in result.stderr
     manifest = json.loads((case / "manifest.json").read_text())
     assert manifest["status"] == "failed" and manifest["commands"][-1]["exit_status"] != 0
-    assert (case / "logs/release.log").stat().st_size > 0
-    assert "run_not_a_command" in script.read_text()  # what the user wrote is kept
+    assert "not_a_command" in script.read_text()  # what the user wrote is kept
+    assert len(list((case / RESTART_DIR).glob("run.*.restart"))) >= 3
+
+    script.write_text(original)
+    resumed = collapse("run", str(case), "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    scene = tiny_scene()
+    steps = [frame.step for frame in read_frames(case / DUMP_DIR)]
+    assert steps[-1] == scene.n_steps - scene.n_steps % scene.output_every
+    assert steps == sorted(set(steps))
+    assert json.loads((case / "manifest.json").read_text())["status"] == "finished"
 
 
 def test_interrupt_then_resume(packed: Path, tmp_path: Path) -> None:

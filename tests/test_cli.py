@@ -1,0 +1,165 @@
+"""The one error path of `collapse`: every expected failure is one line `error: ...`, status 2, no traceback,
+and a refused command (or a dry run) writes nothing."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+import cfdem_collapse
+import cfdem_collapse.cli
+from cfdem_collapse.case.cfd import processor_grid
+from cfdem_collapse.errors import (
+    CaseExistsError,
+    CfdCaseError,
+    CollapseError,
+    DumpFormatError,
+    FluidOutputError,
+    LockError,
+    MissingFileError,
+    RunError,
+    SceneError,
+)
+from cfdem_collapse.output.dumps import read_frames
+from cfdem_collapse.scene import presets
+from cfdem_collapse.scene.definition import Scene
+from tests.conftest import collapse
+
+
+def invoke(*args: str) -> tuple[int, str]:
+    result = CliRunner().invoke(cfdem_collapse.cli.app, list(args))
+    return result.exit_code, result.output
+
+
+def one_error_line(output: str) -> str:
+    lines = output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), output
+    assert "Traceback" not in output
+    return lines[0]
+
+
+def test_version() -> None:
+    status, output = invoke("--version")
+    assert status == 0 and output.strip() == f"cfdem_collapse {cfdem_collapse.__version__}"
+
+
+def test_errors_subclass_the_standard_ones() -> None:
+    for error, standard in (
+        (SceneError, ValueError),
+        (CfdCaseError, ValueError),
+        (DumpFormatError, ValueError),
+        (FluidOutputError, ValueError),
+        (MissingFileError, FileNotFoundError),
+        (CaseExistsError, FileExistsError),
+        (RunError, RuntimeError),
+        (LockError, RunError),
+    ):
+        assert issubclass(error, CollapseError) and issubclass(error, standard), error
+
+
+def test_scene_errors_carry_field_value_limit(tmp_path: Path) -> None:
+    with pytest.raises(SceneError) as info:
+        presets.preset("inertial", "M").replace(particles={"d_p": -1.0})
+    assert (info.value.field, info.value.value, info.value.limit) == ("particles.d_p", -1.0, "must be > 0")
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n[particles]\nd_p = 1e-3\nrho_p = \n')
+    with pytest.raises(SceneError) as info:
+        Scene.load(bad)
+    assert (info.value.path, info.value.line, info.value.column) == (bad, 4, 9)
+    with pytest.raises(CfdCaseError, match="numerics.n_procs = 7: .* 7 parts but the mesh has only 5 cells"):
+        processor_grid(7, (5, 5, 5))
+    with pytest.raises(MissingFileError, match="no dump files"):
+        next(read_frames(tmp_path))
+
+
+def test_missing_scene_file_no_traceback(tmp_path: Path) -> None:
+    result = collapse("render", "--scene", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "c"))
+    assert result.returncode == 2
+    line = one_error_line(result.stderr)
+    assert "nope.toml does not exist" in line
+    assert not (tmp_path / "c").exists()
+
+
+def test_toml_syntax_error_names_line_and_column(tmp_path: Path) -> None:
+    scene = tmp_path / "broken.toml"
+    scene.write_text("[particles]\nd_p = 1e-3\nrho_p 2650\n")
+    status, output = invoke("render", "--scene", str(scene), "--out", str(tmp_path / "c"))
+    assert status == 2
+    line = one_error_line(output)
+    assert "broken.toml" in line and "line 3, column 7" in line
+    assert not (tmp_path / "c").exists()
+
+
+def test_wrong_type_names_field_and_expected_type(tmp_path: Path) -> None:
+    scene = tmp_path / "typed.toml"
+    scene.write_text('[particles]\nd_p = "one"\n')
+    status, output = invoke("run", "--scene", str(scene), "--out", str(tmp_path / "c"))
+    assert status == 2
+    line = one_error_line(output)
+    assert "particles.d_p = 'one': expected float, got str" in line
+    scene.write_text("[numerics]\nn_procs = 1.5\n")
+    status, output = invoke("render", "--scene", str(scene), "--out", str(tmp_path / "c"))
+    assert status == 2 and "numerics.n_procs = 1.5: expected int" in one_error_line(output)
+    assert not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "fragments"),
+    [
+        (["run", "--regime", "free-fall", "--size", "M", "--np", "0"], ["'--np'", "greater than or equal to 1"]),
+        (["render", "--regime", "inertial", "--size", "M", "--resolution", "2"], ["'--resolution'", "equal to 4"]),
+        (["run", "--regime", "turbulent", "--size", "M"], ["'--regime'", "'turbulent' is not one of"]),
+        (["render", "--regime", "inertial", "--size", "XL"], ["'--size'", "'XL' is not one of 'L', 'M', 'S'"]),
+        (["run", "--regime", "inertial", "--size", "M", "--engine", "fast"], ["'--engine'", "'builtin'"]),
+        (["scale", "--format", "yaml"], ["'--format'", "'table', 'json'"]),
+    ],
+)
+def test_bad_options_are_one_line(tmp_path: Path, args: list[str], fragments: list[str]) -> None:
+    status, output = invoke(*args, *([] if args[0] == "scale" else ["--out", str(tmp_path / "c")]))
+    assert status == 2
+    line = one_error_line(output)
+    for fragment in fragments:
+        assert fragment in line
+    assert not (tmp_path / "c").exists()
+
+
+def test_help_lists_the_choices() -> None:
+    status, output = invoke("run", "--help")
+    assert status == 0
+    for choice in ("free-fall|inertial|viscous", "L|M|S", "auto|liggghts|cfdem|builti"):
+        assert choice in output
+
+
+def test_render_refuses_oversized_n_procs_and_writes_nothing(tmp_path: Path) -> None:
+    scene = tmp_path / "wide.toml"
+    scene.write_text(presets.preset("inertial", "M").replace(numerics={"n_procs": 53}).to_toml())
+    for verb in ("render", "run"):
+        status, output = invoke(verb, "--scene", str(scene), "--out", str(tmp_path / "c"))
+        assert status == 2
+        assert "numerics.n_procs = 53" in one_error_line(output)
+        assert not (tmp_path / "c").exists()
+
+
+def test_refused_run_of_a_preset_writes_nothing(tmp_path: Path) -> None:
+    status, output = invoke("run", "--regime", "inertial", "--size", "M", "--np", "2", "--out", str(tmp_path / "c"))
+    assert status == 2 and "--np 2" in one_error_line(output)
+    assert not (tmp_path / "c").exists()
+
+
+def test_dry_run_of_a_preset_writes_nothing(tmp_path: Path) -> None:
+    case = tmp_path / "IM"
+    status, output = invoke("run", "--regime", "inertial", "--size", "M", "--out", str(case), "--dry-run")
+    assert status == 0, output
+    assert output.startswith("engine: ") and "in.liggghts_init" in output
+    assert not case.exists()
+
+
+def test_render_refuses_another_scene_in_the_case(tmp_path: Path) -> None:
+    case = tmp_path / "c"
+    assert invoke("render", "--regime", "inertial", "--size", "M", "--out", str(case))[0] == 0
+    before = {p: p.read_bytes() for p in case.rglob("*") if p.is_file()}
+    status, output = invoke("render", "--regime", "viscous", "--size", "M", "--out", str(case))
+    assert status == 2 and "holds a different scene" in one_error_line(output)
+    assert {p: p.read_bytes() for p in case.rglob("*") if p.is_file()} == before
