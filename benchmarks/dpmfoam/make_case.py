@@ -136,8 +136,8 @@ communicate     single vel yes
 neighbor        0.0003 bin
 fix             m1 all property/global youngsModulus peratomtype {p.youngs_modulus} {p.youngs_modulus}
 fix             m2 all property/global poissonsRatio peratomtype {p.poisson_ratio} {p.poisson_ratio}
-fix             m3 all property/global coefficientRestitution peratomtypepair 2 {' '.join([str(p.restitution)] * 4)}
-fix             m4 all property/global coefficientFriction peratomtypepair 2 {' '.join([str(p.friction)] * 4)}
+fix             m3 all property/global coefficientRestitution peratomtypepair 2 {" ".join([str(p.restitution)] * 4)}
+fix             m4 all property/global coefficientFriction peratomtypepair 2 {" ".join([str(p.friction)] * 4)}
 pair_style      gran model hertz tangential history
 pair_coeff      * *
 timestep        {scene.dt!r}

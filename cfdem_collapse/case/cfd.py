@@ -39,7 +39,7 @@ SCRIPT_TEMPLATES = ("Allrun.j2", "Allrun.parallel.j2")
 
 #: Lower clip of the divided voidfraction model (dividedVoidFraction.C: alphaMin).
 #: Below ~0.3 the eps^-chi of Di Felice's drag stiffens K_sl and the pressure
-#: equation (cfdemSolverPiso/pEqn.H) diverges; settlingTestMPI uses 0.3, and
+#: equation (cfdemSolverPiso.C) diverges; settlingTestMPI uses 0.3, and
 #: 0.3 is also where DiFeliceDrag.C clamps the interpolated voidfraction. It
 #: lies below the voidfraction of a random close packing (1 - 0.64 = 0.36) and
 #: well below the column's 1 - 0.56 = 0.44 (J19 section 3.1), so it only cuts

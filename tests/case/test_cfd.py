@@ -3,7 +3,10 @@
 Every rendered dictionary is parsed by foamDictionary, the mesh is built by
 blockMesh and checked by checkMesh, the decomposition by decomposePar. What
 cfdemSolverPiso itself reads (it cannot be installed here) is encoded as data
-below, from /work/shared/reference/cfdemcoupling-facts.md ("facts").
+below, as read in the CFDEMcoupling-PUBLIC 3.8 sources named in each comment
+(cfdemCloud.C, the sub-models under src/lagrangian/cfdemParticle/subModels/,
+applications/solvers/cfdemSolverPiso/) and its tutorials settlingTestMPI and
+ErgunTestMPI.
 """
 
 from __future__ import annotations
@@ -26,9 +29,9 @@ from tests.conftest import foam
 RESOLUTION = 10
 FLUID_PRESETS = [(regime, size) for regime in ("inertial", "viscous") for size in ("L", "M", "S")]
 
-# --- what cfdemSolverPiso reads (data, from the facts file) -------------------
+# --- what cfdemSolverPiso reads (data, from the CFDEMcoupling sources) ----------
 
-#: Top-level couplingProperties keys read with lookup() (M rows of facts section 2.1).
+#: Top-level couplingProperties keys read with lookup() (cfdemCloud.C).
 MANDATORY_TOP_LEVEL = (
     "modelType",
     "couplingInterval",
@@ -45,7 +48,7 @@ MANDATORY_TOP_LEVEL = (
     "momCoupleModels",
     "turbulenceModelType",
 )
-#: Allowed words of the selector keys (facts section 2.1).
+#: Allowed words of the selector keys (the models' New*.C selectors; cfdemCloud.C for modelType).
 ALLOWED_VALUES = {
     "modelType": {"A", "B", "Bfull", "none"},
     "voidFractionModel": {"divided", "centre", "bigParticle", "Gauss", "IB", "trilinear", "noVoidFraction"},
@@ -57,7 +60,7 @@ ALLOWED_VALUES = {
     "averagingModel": {"dense", "dilute"},
     "clockModel": {"off", "standardClock"},
     "smoothingModel": {"off", "constDiffSmoothing"},
-    "turbulenceModelType": {"turbulenceProperties"},  # OpenFOAM >= 3 (facts 8.10)
+    "turbulenceModelType": {"turbulenceProperties"},  # OpenFOAM >= 3 (cfdemCloud.C looks the model up by this name)
 }
 #: Model (a selected value or a force/momCouple model) -> (Props sub-dictionary that
 #: must exist, keys it must hold). Facts 2.1 "Sub-dictionaries that must exist" and
@@ -76,16 +79,16 @@ REQUIRED_PROPS: dict[str, tuple[str, tuple[str, ...]]] = {
     "Archimedes": ("ArchimedesProps", ()),
     "virtualMassForce": ("virtualMassForceProps", ("phiFieldName",)),
 }
-#: Keys that are FatalError wherever they appear in a force model's Props (facts 2.2).
+#: Keys that are FatalError wherever they appear in a force model's Props (forceSubModel.C).
 FATAL_FORCE_KEYS = ("treatExplicit", "treatDEM", "implDEM", "forceSubModel")
-#: Keys that are FatalError in dividedProps (facts 2.2).
+#: Keys that are FatalError in dividedProps (dividedVoidFraction.C).
 FATAL_DIVIDED_KEYS = ("scaleUpVol", "weight")
-#: Drag models whose implForceDEM decides the DEM force fix (facts 2.2, 3 item 5, 8.5).
+#: Drag models whose implForceDEM decides the DEM force fix (DiFeliceDrag.C, KochHillDrag.C: implForceDEM).
 DRAG_MODELS = ("DiFeliceDrag", "KochHillDrag")
 #: liggghtsCommands: the model list is mandatory; each optional Props dict has one
-#: mandatory key when present (facts 5.2).
+#: mandatory key when present (writeLiggghts.C).
 LIGGGHTS_COMMAND_PROPS = {"runLiggghts": "preNo", "writeLiggghts": "overwrite"}
-#: Fields cfdemSolverPiso reads as MUST_READ from CFD/0 (facts 1.5), with their dimensions.
+#: Fields cfdemSolverPiso reads as MUST_READ from CFD/0 (cfdemSolverPiso/createFields.H), with their dimensions.
 FIELDS = {
     "U": "[0 1 -1 0 0 0 0]",
     "p": "[0 2 -2 0 0 0 0]",
@@ -200,11 +203,11 @@ def test_control_dict_time_stepping(case: tuple[Scene, Path, list[Path]]) -> Non
     cfd = case_dir / "CFD"
     n = scene.numerics.coupling_interval
     delta_t = float(value(cfd, "system/controlDict", "deltaT"))
-    # Δt_CFD = couplingInterval Δt_DEM exactly (facts 5.3: otherwise FatalError or sub-stepping)
+    # Δt_CFD = couplingInterval Δt_DEM exactly (dataExchangeModel.C checkTSsize: otherwise FatalError or sub-stepping)
     assert delta_t == n * scene.dt
     assert int(value(cfd, "constant/couplingProperties", "couplingInterval")) == n
     assert value(cfd, "system/controlDict", "application") == "cfdemSolverPiso"
-    assert value(cfd, "system/controlDict", "adjustTimeStep") == "no"  # facts 1.4
+    assert value(cfd, "system/controlDict", "adjustTimeStep") == "no"  # level0_Solver.H
     # a whole number of CFD steps, covering the scene's end time by less than one frame
     end_time = float(value(cfd, "system/controlDict", "endTime"))
     steps = end_time / delta_t
@@ -233,7 +236,7 @@ def test_coupling_properties_mandatory_keywords(case: tuple[Scene, Path, list[Pa
         assert value(cfd, file, key) in allowed, key
     force_models = words(value(cfd, file, "forceModels"))
     mom_couple = words(value(cfd, file, "momCoupleModels"))
-    assert "explicitCouple" not in mom_couple and "implicitCouple" in mom_couple  # facts 1.2
+    assert "explicitCouple" not in mom_couple and "implicitCouple" in mom_couple  # cfdTools/checkImCoupleM.H
     selected = [value(cfd, file, k) for k in ("voidFractionModel", "locateModel", "dataExchangeModel")]
     for model in selected + force_models + mom_couple:
         assert model in REQUIRED_PROPS, f"no mandatory-key data for {model}"
@@ -260,29 +263,29 @@ def test_coupling_pairing_rules(case: tuple[Scene, Path, list[Path]]) -> None:
     ctx = cfd_plan(scene)
     model_type = value(cfd, file, "modelType").strip('"')
     force_models = words(value(cfd, file, "forceModels"))
-    # facts 1.4: A needs gradPForce and viscForce, B forbids them; Bfull cannot run in cfdemSolverPiso
+    # level0_Solver.H: A needs gradPForce and viscForce, B forbids them; Bfull cannot run in cfdemSolverPiso
     assert model_type in {"A", "B"}
     has_gradp_visc = {"gradPForce", "viscForce"} <= set(force_models)
     assert has_gradp_visc if model_type == "A" else not ({"gradPForce", "viscForce"} & set(force_models))
-    # p excludes the hydrostatic part (no gravity in the fluid): buoyancy needs Archimedes (facts 1.2)
+    # p excludes the hydrostatic part (no gravity in the fluid, cfdemSolverPiso.C): buoyancy needs Archimedes
     assert "Archimedes" in force_models
     assert vector(value(cfd, "constant/g", "value")) == (0.0, -9.81, 0.0)
-    # exactly one drag model, implicit on the CFD side (explicit is fatal, facts 8.9)
+    # exactly one drag model, implicit on the CFD side (explicit is fatal: forceSubModel.C, no explicitCouple)
     drags = [m for m in force_models if m in DRAG_MODELS]
     assert len(drags) == 1
     props = f"{drags[0]}Props"
     assert value(cfd, file, f"{props}/treatForceExplicit") in {"false", "off", "no"}
-    # implForceDEM true <=> the DEM must use couple/cfd/force/implicit (facts 8.5)
+    # implForceDEM true <=> the DEM must use couple/cfd/force/implicit (fix_cfd_coupling_force_implicit.cpp)
     impl = value(cfd, file, f"{props}/implForceDEM") in {"true", "on", "yes"}
     assert impl == ctx.implicit_force
     assert ctx.dem_force_fix.split()[0] == ("couple/cfd/force/implicit" if impl else "couple/cfd/force")
-    if not impl:  # a frozen drag force is only stable for T_c << tau_p (facts 8.12)
+    if not impl:  # a frozen drag force is only stable for T_c << tau_p (checkCouplingInterval.C)
         assert ctx.coupling_to_response_time <= ctx.max_coupling_to_response_time
-    # divided alphaMin: accepted range [0.01, 1] (facts 2.2) and below the voidfraction of a
+    # divided alphaMin: accepted range [0.01, 1] (dividedVoidFraction.C) and below the voidfraction of a
     # random close packing (1 - 0.64), so it never clips a real packing
     alpha_min = float(value(cfd, file, "dividedProps/alphaMin"))
     assert 0.01 <= alpha_min <= 1.0 and alpha_min < 1.0 - 0.64
-    # cells hold several particle volumes (facts 5.3 checkCouplingInterval, 8.2)
+    # cells hold several particle volumes (checkCouplingInterval.C)
     assert ctx.cell_to_particle_volume >= ctx.min_cell_to_particle_volume
 
 
@@ -321,7 +324,7 @@ def test_fluid_properties(case: tuple[Scene, Path, list[Path]]) -> None:
 def test_schemes_and_solution(case: tuple[Scene, Path, list[Path]]) -> None:
     _, case_dir, _ = case
     cfd = case_dir / "CFD"
-    # fluxRequired p is mandatory: the solver never calls setFluxRequired (facts 1.3)
+    # fluxRequired p is mandatory: the solver never calls setFluxRequired (cfdemSolverPiso.C)
     assert "p" in keywords(cfd, "system/fvSchemes", "fluxRequired")
     solvers = keywords(cfd, "system/fvSolution", "solvers")
     assert {"p", "pFinal", "U"} <= set(solvers)
