@@ -24,16 +24,18 @@ REPO = Path(__file__).resolve().parents[1]
 TEMPLATES = REPO / "case_templates"
 
 
+def pip(*args: str) -> None:
+    """pip of the test environment, without dependencies (they are installed already)."""
+    result = subprocess.run(
+        [sys.executable, "-m", "pip", *args, "--no-deps", "--quiet"], capture_output=True, text=True, timeout=600
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+
+
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
-    result = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "--wheel-dir", str(out), str(REPO)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
+    pip("wheel", "--wheel-dir", str(out), str(REPO))
     (built,) = out.glob("cfdem_collapse-*.whl")
     return built
 
@@ -41,13 +43,7 @@ def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def installed(wheel: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     target = tmp_path_factory.mktemp("site")
-    result = subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--no-deps", "--quiet", "--target", str(target), str(wheel)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
+    pip("install", "--target", str(target), str(wheel))
     return target
 
 
