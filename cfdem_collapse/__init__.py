@@ -8,6 +8,7 @@ surface is re-exported here.
 
 __version__ = "0.2.0"
 
+from cfdem_collapse.errors import CollapseError  # noqa: E402
 from cfdem_collapse.scene import Regime, Scene, SceneError, preset  # noqa: E402
 
-__all__ = ["Regime", "Scene", "SceneError", "preset", "__version__"]
+__all__ = ["CollapseError", "Regime", "Scene", "SceneError", "preset", "__version__"]

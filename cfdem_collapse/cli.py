@@ -56,7 +56,7 @@ class CollapseGroup(TyperGroup):
             fail(error.format_message())
 
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__.splitlines()[0], cls=CollapseGroup)
+app = typer.Typer(add_completion=False, no_args_is_help=True, cls=CollapseGroup)
 
 
 class OutputFormat(StrEnum):
