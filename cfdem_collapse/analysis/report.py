@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cfdem_collapse.analysis import figures
+from cfdem_collapse.analysis import deposit, figures, phase_diagram, snapshots
 from cfdem_collapse.analysis.series import series
 from cfdem_collapse.case.render import DUMP_DIR
 from cfdem_collapse.output.dumps import read_frames
@@ -16,7 +16,10 @@ def analyze_case(case: Path) -> tuple[Path, list[Path]]:
     """Analyse the particle dumps of a case; returns the series file and the figures.
 
     Where the case has CFD output, series.csv also gets the fluid energies
-    Ekx_f, Eky_f at the frame times (fluid.merge_fluid_energies).
+    Ekx_f, Eky_f at the frame times (fluid.merge_fluid_energies). The figures
+    are J19's: Figs. 7-8 and the flow-depth profiles (figures.draw), the
+    snapshots of Fig. 3, the deposit of Fig. 5 and the phase diagram of Fig. 1
+    with this case marked; they are redrawn by every analysis.
     """
     scene_file = case / "scene.toml"
     if not scene_file.exists():
@@ -28,4 +31,9 @@ def analyze_case(case: Path) -> tuple[Path, list[Path]]:
     post.mkdir(exist_ok=True)
     table.to_csv(post / "series.csv", index=False)
     profiles.to_csv(post / "profiles.csv", index=False)
-    return post / "series.csv", figures.draw(table, profiles, scene, case / "figures")
+    out = case / "figures"
+    paths = figures.draw(table, profiles, scene, out)
+    paths.append(snapshots.draw(snapshots.snapshots(case, scene), scene, out / "snapshots.png"))
+    paths.append(deposit.draw(deposit.deposit(read_frames(case / DUMP_DIR), scene), scene, out / "deposit.png"))
+    paths.append(phase_diagram.draw(out / "phase_diagram.png", [scene], replace=True))
+    return post / "series.csv", paths

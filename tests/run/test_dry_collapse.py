@@ -1,8 +1,7 @@
 """A real dry collapse on Debian's LIGGGHTS: render, run, analyse, and check the physics.
 
 The scene is the FM preset (d_p = 1 mm, E = 2.5e8 Pa, the paper's contact
-parameters) at h_i = l_i = 10 d_p: ~1000 grains on a base of ~570, about a
-minute of LIGGGHTS on one core.
+parameters) at h_i = l_i = 10 d_p: the session's `dry_collapse` fixture (tests/conftest.py).
 """
 
 from __future__ import annotations
@@ -21,20 +20,10 @@ from cfdem_collapse.cli import app
 from cfdem_collapse.output.dumps import read_frames
 from cfdem_collapse.scene.definition import Scene
 
-RESOLUTION = 10
-
 
 @pytest.fixture(scope="module")
-def case(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    case = tmp_path_factory.mktemp("dry") / "FM"
-    runner = CliRunner()
-    result = runner.invoke(
-        app, ["run", "--regime", "free-fall", "--size", "M", "--resolution", str(RESOLUTION), "--out", str(case)]
-    )
-    assert result.exit_code == 0, result.output
-    result = runner.invoke(app, ["analyze", str(case)])
-    assert result.exit_code == 0, result.output
-    return case
+def case(dry_collapse: Path) -> Path:
+    return dry_collapse
 
 
 @pytest.fixture(scope="module")
