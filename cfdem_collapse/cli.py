@@ -61,8 +61,10 @@ def scale(
     rho_p: Annotated[float, typer.Option("--rho-p", help="particle density (kg/m^3)")] = Particles.rho_p,
     youngs_modulus: Annotated[float, typer.Option("--E", help="Young's modulus (Pa)")] = presets.E_REF,
     resolution: Resolution_ = presets.PAPER_RESOLUTION,
+    plot: Annotated[Path | None, typer.Option("--plot", help="draw J19 Fig. 1 with these scenes into FILE")] = None,
 ) -> None:
     """St, r_rho, Re, time scales and regime: Table 1, or a custom scene and its similar scenes."""
+    scenes: list[Scene] = []
     if fmt not in ("table", "json"):
         _fail(SceneError(f"--format = {fmt!r}: choose table or json"))
     try:
@@ -75,10 +77,18 @@ def scale(
             base = presets.preset("inertial", "M", resolution).replace(
                 name="custom", particles={"d_p": d_p, "rho_p": rho_p, "youngs_modulus": youngs_modulus}, fluid=fluid
             )
-            rows = [summary.summarize(base)] + [summary.summarize(s) for s in summary.similar_scenes(base)]
+            scenes = [base, *summary.similar_scenes(base)]
+            rows = [summary.summarize(s) for s in scenes]
             title = "custom scene, then its similar scenes (mu_f ~ d^1.5, E ~ d; J19 eqs. 16, 23)"
     except SceneError as error:
         _fail(error)
+    if plot is not None:
+        from cfdem_collapse.analysis import phase_diagram  # matplotlib: imported only for a plot
+
+        try:
+            (err if fmt == "json" else out).print(f"wrote {phase_diagram.draw(plot, scenes)}")
+        except FileExistsError as error:
+            _fail(error)
     if fmt == "json":
         print(json.dumps([r.as_dict() for r in rows], indent=2))
         return

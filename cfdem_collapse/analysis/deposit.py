@@ -112,10 +112,7 @@ def deposit(frames: Iterable[Frame], scene: Scene) -> Deposit:
 def draw(result: Deposit, scene: Scene, path: Path) -> Path:
     """Two panels: the initial column coloured by zone (J19 Fig. 5(a) inset) and the final deposit (Fig. 5)."""
     frames = (result.initial, result.final)
-    x = max(float(np.max(f["x"] + f["radius"])) for f in frames)
-    y = max(float(np.max(f["y"] + f["radius"])) for f in frames)
-    length, height, _ = scene.size
-    view = views.View(min(length, 1.1 * x), min(height, 1.15 * y))
+    view = views.View.fit(frames, scene)
     palette = np.array([ZONE_COLOUR[z] for z in Zone], dtype=np.uint8)
     share = np.bincount(result.initial_zone, minlength=len(Zone)) / len(result.initial_zone)
     legend = ", ".join(f"{z.name.lower()} {s:.0%}" for z, s in zip(Zone, share, strict=True))
@@ -129,8 +126,8 @@ def draw(result: Deposit, scene: Scene, path: Path) -> Path:
     ):
         plot.subplot(row, 0)
         views.look(plot, view)
-        plot.add_mesh(views.grain_glyphs(frame, {"colour": palette[zone]}), scalars="colour", rgb=True)
-        plot.add_text(title, position="upper_left", font_size=11, color="black")
+        views.add_grains(plot, frame, {"colour": palette[zone]}, scalars="colour", rgb=True)
+        plot.add_text(title, position="upper_left", font_size=14, color="black")
     path.parent.mkdir(parents=True, exist_ok=True)
     plot.screenshot(str(path))
     plot.close()

@@ -146,13 +146,12 @@ def draw(path: Path, scenes: Sequence[Scene] = (), replace: bool = False) -> Pat
     for boundaries, style in ((COURRECH_DU_PONT, "-"), (CASSAR, ":")):
         for xs, ys in boundary_segments(boundaries, st_range, r_range):
             ax.plot(xs, ys, style, color="k", lw=1.3)
-    for m in table:
-        ax.plot(m.st, m.r_rho, m.shape, ms=8, mfc=m.colour, mec="k", zorder=3)
-    for (st_i, r_i), labels in _coincident(table).items():
-        ax.annotate(", ".join(labels), (st_i, r_i), xytext=(5, 6), textcoords="offset points", fontsize=7)
-    for m in marked:
-        ax.plot(m.st, m.r_rho, m.shape, ms=14, mfc=m.colour, mec="k", zorder=4)
-        ax.annotate(m.label, (m.st, m.r_rho), xytext=(6, -12), textcoords="offset points", fontsize=8, weight="bold")
+    for markers, size, offset, weight in ((table, 8, (5, 6), "normal"), (marked, 14, (7, -13), "bold")):
+        for m in markers:
+            ax.plot(m.st, m.r_rho, m.shape, ms=size, mfc=m.colour, mec="k", zorder=3)
+        for position, labels in _coincident(markers).items():
+            text = ", ".join(labels)
+            ax.annotate(text, position, xytext=offset, textcoords="offset points", fontsize=7, weight=weight)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlim(st_range)
@@ -162,7 +161,7 @@ def draw(path: Path, scenes: Sequence[Scene] = (), replace: bool = False) -> Pat
     b = COURRECH_DU_PONT
     for regime, (x, y) in {
         Regime.FREE_FALL: (b.st * 30, b.r_rho * 6),
-        Regime.INERTIAL: (b.st * 30, b.r_rho / 3),
+        Regime.INERTIAL: (b.st * 300, b.r_rho / 5),
         Regime.VISCOUS: (b.st / 1e3, b.r_rho * 6),
     }.items():
         ax.text(x, y, regime.value, ha="center", fontsize=11, style="italic", color=MARKER_COLOUR[regime])

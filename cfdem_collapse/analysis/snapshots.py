@@ -49,8 +49,6 @@ TIME_SCALE_NAME = {Regime.FREE_FALL: "t_F", Regime.INERTIAL: "t_I", Regime.VISCO
 ARROW_CELLS = 1.5
 #: Cells slower than this fraction of the fastest get no arrow (a zero-length glyph has no direction).
 ARROW_CUTOFF = 0.02
-#: View margins: the view spans this factor times the farthest grain extent in x and y.
-VIEW_MARGIN = (1.1, 1.2)
 COLOUR_MAP = "viridis"
 BASE_COLOUR = "#b0b0b0"
 
@@ -152,13 +150,6 @@ def snapshots(case: Path, scene: Scene, instants: Sequence[float] | None = None)
     return [Snapshot(p, f) for p, f in zip(picked, fluid, strict=True)]
 
 
-def _view(shots: Sequence[Snapshot], scene: Scene) -> views.View:
-    length, height, _ = scene.size
-    x = max(float(np.max(s.grains["x"] + s.grains["radius"])) for s in shots)
-    y = max(float(np.max(s.grains["y"] + s.grains["radius"])) for s in shots)
-    return views.View(min(length, VIEW_MARGIN[0] * x), min(height, VIEW_MARGIN[1] * y))
-
-
 def arrow_reference(shots: Sequence[Snapshot]) -> float:
     """Largest in-plane fluid speed sqrt(u_f^2 + v_f^2) over the snapshots' mid-planes (0 without fluid)."""
     speeds = [np.hypot(s.fluid.velocity[:, 0], s.fluid.velocity[:, 1]).max() for s in shots if s.fluid is not None]
@@ -169,7 +160,7 @@ def draw(shots: Sequence[Snapshot], scene: Scene, path: Path) -> Path:
     """One PNG, a panel per snapshot stacked top to bottom, as a row of J19 Fig. 3."""
     if not shots:
         raise ValueError("no snapshots to draw")
-    view = _view(shots, scene)
+    view = views.View.fit((s.grains for s in shots), scene)
     speed_max = max(float(views.speed(s.grains).max()) for s in shots)
     clim = (0.0, speed_max if speed_max > 0 else 1.0)
     u_ref = arrow_reference(shots)
@@ -180,8 +171,10 @@ def draw(shots: Sequence[Snapshot], scene: Scene, path: Path) -> Path:
         plot.subplot(row, 0)
         views.look(plot, view)
         g = shot.grains
-        plot.add_mesh(
-            views.grain_glyphs(g, {"speed": views.speed(g)}),
+        views.add_grains(
+            plot,
+            g,
+            {"speed": views.speed(g)},
             scalars="speed",
             cmap=COLOUR_MAP,
             clim=clim,
@@ -197,7 +190,7 @@ def draw(shots: Sequence[Snapshot], scene: Scene, path: Path) -> Path:
             },
         )
         if len(shot.base):
-            plot.add_mesh(views.grain_glyphs(shot.base), color=BASE_COLOUR)
+            views.add_grains(plot, shot.base, color=BASE_COLOUR)
         note = "no CFD output at this time" if scene.fluid is not None else "dry (DEM only)"
         if shot.fluid is not None and u_ref > 0:
             arrows = _arrows(shot.fluid, width + 2 * scene.d_p, u_ref, ARROW_CELLS * cell)
@@ -209,7 +202,7 @@ def draw(shots: Sequence[Snapshot], scene: Scene, path: Path) -> Path:
         plot.add_text(
             f"{scene.name}  t/{unit} = {ratio:.3g} (J19 Fig. 3: {target:.3g}), t = {shot.picked.time:.3g} s;  {note}",
             position="upper_left",
-            font_size=11,
+            font_size=14,
             color="black",
         )
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -233,4 +226,9 @@ def _arrows(plane: MidPlane, z: float, u_ref: float, length: float) -> pyvista.P
     cloud = pyvista.PolyData(points)
     cloud["u"] = u[keep]
     cloud["magnitude"] = magnitude[keep]
-    return cloud.glyph(orient="u", scale="magnitude", factor=length / u_ref, geom=pyvista.Arrow())
+    return cloud.glyph(
+        orient="u",
+        scale="magnitude",
+        factor=length / u_ref,
+        geom=pyvista.Arrow(tip_length=0.3, tip_radius=0.08, shaft_radius=0.025),
+    )

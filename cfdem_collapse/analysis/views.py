@@ -10,22 +10,26 @@ first tries X and prints a warning before falling back to it.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from cfdem_collapse.output.dumps import Frame
+from cfdem_collapse.scene.definition import Scene
 
 if TYPE_CHECKING:
     import pyvista
 
 #: Width of one panel of a figure (pixels); the height follows the view's aspect ratio.
 PANEL_WIDTH = 1400
-#: Sphere tessellation of a grain glyph (enough for a smooth outline at ~10 px per grain).
-SPHERE_RESOLUTION = 12
 #: Window height added to each panel for its title (pixels).
 TITLE_HEIGHT = 40
+#: A view spans at least this many initial column lengths l_i (J19 Figs. 3 and 5 show about 3),
+#: and MARGIN times the grains' farthest extent in x and in y.
+MIN_LENGTH = 3.0
+MARGIN = (1.1, 1.2)
 
 
 @dataclass(frozen=True)
@@ -34,6 +38,15 @@ class View:
 
     x_max: float
     y_max: float
+
+    @classmethod
+    def fit(cls, frames: Iterable[Frame], scene: Scene) -> View:
+        """The view of a scene's box holding every grain of `frames`, at least MIN_LENGTH l_i long."""
+        frames = list(frames)
+        x = max(float(np.max(f["x"] + f["radius"])) for f in frames)
+        y = max(float(np.max(f["y"] + f["radius"])) for f in frames)
+        length, height, _ = scene.size
+        return cls(min(length, max(MIN_LENGTH * scene.l_i, MARGIN[0] * x)), min(height, MARGIN[1] * y))
 
     def panel_size(self) -> tuple[int, int]:
         """(width, height) in pixels of one panel showing this view."""
@@ -69,16 +82,27 @@ def look(plot: pyvista.Plotter, view: View) -> None:
     plot.camera.clipping_range = (1e-3 * view.x_max, 20.0 * view.x_max)
 
 
-def grain_glyphs(frame: Frame, point_data: dict[str, np.ndarray] | None = None) -> pyvista.PolyData:
-    """Spheres of the dumped radii at the grains' centres, carrying `point_data` (one value or row per grain)."""
+def add_grains(
+    plot: pyvista.Plotter, frame: Frame, point_data: dict[str, np.ndarray] | None = None, **style: Any
+) -> pyvista.Actor:
+    """Draw the grains of a frame as spheres of their dumped radii in the active panel.
+
+    Sphere impostors (VTK's point-Gaussian mapper, radius = the per-grain
+    `radius` array in metres), not tessellated glyphs: on a software OpenGL
+    (EGL on llvmpipe) four panels of 1600 grains render in a third of the
+    time. `point_data` arrays (one value or row per grain) and `style`
+    (scalars, cmap, clim, rgb, color, ...) are passed to add_mesh.
+    """
     import pyvista
 
     cloud = pyvista.PolyData(np.column_stack([frame["x"], frame["y"], frame["z"]]))
     cloud["radius"] = frame["radius"]
     for name, values in (point_data or {}).items():
         cloud[name] = values
-    sphere = pyvista.Sphere(radius=1.0, theta_resolution=SPHERE_RESOLUTION, phi_resolution=SPHERE_RESOLUTION)
-    return cloud.glyph(geom=sphere, scale="radius", orient=False)
+    actor = plot.add_mesh(cloud, style="points_gaussian", render_points_as_spheres=True, emissive=False, **style)
+    actor.mapper.scale_array = "radius"
+    actor.mapper.scale_factor = 1.0
+    return actor
 
 
 def speed(frame: Frame) -> np.ndarray:
