@@ -92,7 +92,14 @@ def boundary_segments(
     ]
 
 
-def _ranges(markers: Sequence[Marker]) -> tuple[tuple[float, float], tuple[float, float]]:
+def shading(st_range: tuple[float, float], r_range: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The shaded image: GRID log-spaced St and r_rho values and the regime index at each (r_rho row, St column)."""
+    st, r = np.geomspace(*st_range, GRID), np.geomspace(*r_range, GRID)
+    return st, r, regime_map(st[None, :], r[:, None])
+
+
+def axis_ranges(markers: Sequence[Marker]) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(St, r_rho) axis limits: ST_RANGE x R_RHO_RANGE, widened to hold every marker."""
     st = [m.st for m in markers]
     r = [m.r_rho for m in markers]
     return (
@@ -127,16 +134,15 @@ def draw(path: Path, scenes: Sequence[Scene] = (), replace: bool = False) -> Pat
     if path.exists() and not replace:
         raise FileExistsError(f"{path} exists: choose another file name or remove it")
     table, marked = table1_markers(), scene_markers(scenes)
-    st_range, r_range = _ranges(table + marked)
-    st = np.geomspace(*st_range, GRID)
-    r = np.geomspace(*r_range, GRID)
+    st_range, r_range = axis_ranges(table + marked)
+    st, r, shade = shading(st_range, r_range)
     regimes = list(Regime)
 
     fig, ax = plt.subplots(figsize=(6.4, 5.0), constrained_layout=True)
     ax.pcolormesh(
         st,
         r,
-        regime_map(st[None, :], r[:, None]),
+        shade,
         cmap=ListedColormap([REGIME_COLOUR[g] for g in regimes]),
         vmin=-0.5,
         vmax=len(regimes) - 0.5,
