@@ -2,7 +2,8 @@
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
-APT_PACKAGES := liggghts libliggghts3 openfoam openmpi-bin
+# libegl1, libegl-mesa0: pyvista's VTK renders figures off screen through EGL (no X server needed).
+APT_PACKAGES := liggghts libliggghts3 openfoam openmpi-bin libegl1 libegl-mesa0
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: setup demo test bench

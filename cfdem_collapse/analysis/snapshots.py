@@ -26,6 +26,7 @@ from cfdem_collapse.output.dumps import Frame, read_frames
 from cfdem_collapse.output.foam_fields import (
     TIME_MATCH_FRACTION,
     VELOCITY,
+    FluidOutputError,
     cfd_dir,
     foam_times,
     has_fluid_output,
@@ -104,6 +105,8 @@ def cell_centres(cfd: Path) -> np.ndarray:
     reader.disable_all_patch_arrays()
     reader.enable_patch_array("internalMesh")
     mesh = reader.read()["internalMesh"]
+    if not isinstance(mesh, pyvista.DataSet):
+        raise FluidOutputError(f"{cfd}: VTK's OpenFOAM reader found no internal mesh")
     return np.asarray(mesh.cell_centers().points, dtype=np.float64)
 
 

@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     import pyvista
 
 #: Width of one panel of a figure (pixels); the height follows the view's aspect ratio.
-PANEL_WIDTH = 1400
+PANEL_WIDTH = 1000
 #: Window height added to each panel for its title (pixels).
 TITLE_HEIGHT = 40
 #: A view spans at least this many initial column lengths l_i (J19 Figs. 3 and 5 show about 3),
@@ -60,8 +60,8 @@ def plotter(view: View, rows: int) -> pyvista.Plotter:
     import pyvista
 
     width, height = view.panel_size()
-    plot = pyvista.Plotter(off_screen=True, shape=(rows, 1), window_size=(width, height * rows), border=False)
-    plot.set_background("white")
+    plot = pyvista.Plotter(off_screen=True, shape=(rows, 1), window_size=[width, height * rows], border=False)
+    plot.set_background("white")  # type: ignore[arg-type]  # pyvista wraps it in a decorator mypy misreads
     return plot
 
 
@@ -77,7 +77,7 @@ def look(plot: pyvista.Plotter, view: View) -> None:
     plot.camera.focal_point = (*centre, 0.0)
     plot.camera.position = (*centre, 10.0 * view.x_max)
     plot.camera.up = (0.0, 1.0, 0.0)
-    plot.enable_parallel_projection()
+    plot.camera.parallel_projection = True
     plot.camera.parallel_scale = half_height
     plot.camera.clipping_range = (1e-3 * view.x_max, 20.0 * view.x_max)
 

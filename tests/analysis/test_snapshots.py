@@ -20,7 +20,7 @@ from cfdem_collapse.output.dumps import read_frames
 from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.scene.presets import preset
 from tests.analysis.images import count, is_blank, panels, read_png
-from tests.output.test_foam_fields import LID, liggghts, pimple_case
+from tests.output.test_foam_fields import LID, pimple_case, resting_grain_dumps
 
 #: Cavity: one CFD step per DEM_PER_CFD DEM steps, written every step; a dump frame at each write.
 DEM_PER_CFD, CFD_STEPS = 2500, 28
@@ -71,15 +71,7 @@ def cavity(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Scene]:
     render_case(preset("inertial", "M", 6), root / "rendered")
     scene = Scene.load(root / "rendered" / "scene.toml")
     case = pimple_case(root / "rendered", root / "case", dt=DEM_PER_CFD * scene.dt, n_steps=CFD_STEPS, write_every=1)
-    liggghts(
-        case / DUMP_DIR,
-        dt=scene.dt,
-        every=DEM_PER_CFD,
-        steps=DEM_PER_CFD * CFD_STEPS,
-        text="dump.*.liggghts",
-        gravity="",
-        vtk="",
-    )
+    resting_grain_dumps(case / DUMP_DIR, scene.dt, DEM_PER_CFD, DEM_PER_CFD * CFD_STEPS)
     return case, scene
 
 

@@ -369,6 +369,12 @@ def liggghts(folder: Path, **values: object) -> None:
     assert result.returncode == 0, result.stdout[-2000:]
 
 
+def resting_grain_dumps(folder: Path, dt: float, every: int, steps: int) -> None:
+    """Text dumps (dump.<step>.liggghts) of eight grains at rest, a frame every `every` steps:
+    the particle side of a coupled case's output, with frames at the CFD write times."""
+    liggghts(folder, dt=dt, every=every, steps=steps, text="dump.*.liggghts", gravity="", vtk="")
+
+
 def test_liggghts_custom_vtk_matches_text_dump(tmp_path: Path) -> None:
     """dump custom/vtk (legacy POLYDATA, read by pyvista) and dump custom of the same free fall agree."""
     liggghts(
@@ -399,15 +405,7 @@ def test_series_gets_fluid_energies_at_frame_times(
     """analyze_case: Ekx_f, Eky_f in series.csv where CFD output exists (serial or decomposed), absent otherwise."""
     every = DEM_STEPS_PER_CFD_STEP * WRITE_EVERY  # a frame per CFD write, as in a coupled run
     dumps = tmp_path / "dumps"
-    liggghts(
-        dumps,
-        dt=scene.dt,
-        every=every,
-        steps=N_STEPS * DEM_STEPS_PER_CFD_STEP,
-        text="dump.*.liggghts",
-        gravity="",
-        vtk="",
-    )
+    resting_grain_dumps(dumps, scene.dt, every, N_STEPS * DEM_STEPS_PER_CFD_STEP)
     for key in (("ascii", 1), ("binary", 2)):
         case = tmp_path / f"case{key[1]}"
         shutil.copytree(runs[key], case)
