@@ -40,16 +40,18 @@ def test_nearest_frame_is_picked(dry_collapse: Path) -> None:
     times = np.array([(f.step - frames[0].step) * scene.dt for f in frames])
     interval = times[1] - times[0]
     instants = [r * scene.regime_time for r in snapshots.FIG3_INSTANTS[scene.regime]]
-    tie = (times[3] + times[4]) / 2
-    asked = [*instants, tie, 10 * times[-1]]
+    asked = [*instants, 10 * times[-1]]
     picked = snapshots.pick_frames(iter(frames), asked, scene.dt)
     assert [p.instant for p in picked] == asked
     for p in picked[: len(instants)]:
         assert p.time == times[np.argmin(np.abs(times - p.instant))]
         assert abs(p.time - p.instant) <= interval / 2 * (1 + 1e-9)
         assert p.frame.step == frames[int(np.argmin(np.abs(times - p.time)))].step
-    assert picked[-2].frame.step == frames[3].step  # a tie goes to the earlier frame
     assert picked[-1].frame.step == frames[-1].step  # past the end: the last frame
+    # a tie goes to the earlier frame (in steps, dt = 1, so that the halfway instant is exact)
+    halfway = (frames[3].step + frames[4].step) / 2 - frames[0].step
+    (tie,) = snapshots.pick_frames(iter(frames), [halfway], 1.0)
+    assert tie.frame.step == frames[3].step
 
 
 def test_dry_snapshots_png_has_four_panels(dry_collapse: Path) -> None:
