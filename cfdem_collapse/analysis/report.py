@@ -12,14 +12,15 @@ from cfdem_collapse.output.foam_fields import merge_fluid_energies
 from cfdem_collapse.scene.definition import Scene
 
 
-def analyze_case(case: Path) -> tuple[Path, list[Path]]:
+def analyze_case(case: Path, pictures: bool = True) -> tuple[Path, list[Path]]:
     """Analyse the particle dumps of a case; returns the series file and the figures.
 
     Where the case has CFD output, series.csv also gets the fluid energies
     Ekx_f, Eky_f at the frame times (fluid.merge_fluid_energies). The figures
     are J19's: Figs. 7-8 and the flow-depth profiles (figures.draw), the
     snapshots of Fig. 3, the deposit of Fig. 5 and the phase diagram of Fig. 1
-    with this case marked; they are redrawn by every analysis.
+    with this case marked (the last three, ~5 s of rendering, only with
+    `pictures`); they are redrawn by every analysis.
     """
     scene_file = case / "scene.toml"
     if not scene_file.exists():
@@ -33,6 +34,8 @@ def analyze_case(case: Path) -> tuple[Path, list[Path]]:
     profiles.to_csv(post / "profiles.csv", index=False)
     out = case / "figures"
     paths = figures.draw(table, profiles, scene, out)
+    if not pictures:
+        return post / "series.csv", paths
     paths.append(snapshots.draw(snapshots.snapshots(case, scene), scene, out / "snapshots.png"))
     paths.append(deposit.draw(deposit.deposit(read_frames(case / DUMP_DIR), scene), scene, out / "deposit.png"))
     paths.append(phase_diagram.draw(out / "phase_diagram.png", [scene], replace=True))

@@ -68,11 +68,15 @@ def test_dry_snapshots_png_has_four_panels(dry_collapse: Path) -> None:
 
 @pytest.fixture(scope="module")
 def cavity(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Scene]:
-    """pimpleFoam under a lid on the IM preset's 15 x 8 x 5 mesh, and eight resting grains dumped by LIGGGHTS."""
+    """pimpleFoam under a lid on the IM preset's 15 x 8 x 5 mesh (binary, decomposed on 2 ranks and not
+    reconstructed, as a parallel coupled run leaves it), and eight resting grains dumped by LIGGGHTS."""
     root = tmp_path_factory.mktemp("cavity")
     render_case(preset("inertial", "M", 6), root / "rendered")
     scene = Scene.load(root / "rendered" / "scene.toml")
-    case = pimple_case(root / "rendered", root / "case", dt=DEM_PER_CFD * scene.dt, n_steps=CFD_STEPS, write_every=1)
+    dt = DEM_PER_CFD * scene.dt
+    case = pimple_case(
+        root / "rendered", root / "case", write_format="binary", n_procs=2, dt=dt, n_steps=CFD_STEPS, write_every=1
+    )
     resting_grain_dumps(case / DUMP_DIR, scene.dt, DEM_PER_CFD, DEM_PER_CFD * CFD_STEPS)
     return case, scene
 

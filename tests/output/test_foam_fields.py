@@ -410,7 +410,7 @@ def test_series_gets_fluid_energies_at_frame_times(
         case = tmp_path / f"case{key[1]}"
         shutil.copytree(runs[key], case)
         shutil.copytree(dumps, case / DUMP_DIR)
-        series_file, _ = analyze_case(case)
+        series_file, _ = analyze_case(case, pictures=False)
         table = pd.read_csv(series_file)
         energies = fluid.fluid_energies(case)
         assert len(table) == len(energies) == N_STEPS // WRITE_EVERY + 1
@@ -419,7 +419,7 @@ def test_series_gets_fluid_energies_at_frame_times(
         assert (table["Ekx_f"].iloc[1:] > 0).all()
     # a frame without a CFD time directory gets NaN
     shutil.rmtree(tmp_path / "case1" / "CFD" / fluid.foam_times(tmp_path / "case1" / "CFD")[2].name)
-    table = pd.read_csv(analyze_case(tmp_path / "case1")[0])
+    table = pd.read_csv(analyze_case(tmp_path / "case1", pictures=False)[0])
     assert table["Ekx_f"].isna().tolist() == [False, False, True, False, False, False]
     # a rendered case that has not run (0/ only) and a dry case: no fluid columns
     dry_scene = preset("free-fall", "M", RESOLUTION)
@@ -430,7 +430,7 @@ def test_series_gets_fluid_energies_at_frame_times(
             render_case(scene_of, case)
         shutil.copytree(dumps, case / DUMP_DIR)
         assert not fluid.has_fluid_output(case)
-        table = pd.read_csv(analyze_case(case)[0])
+        table = pd.read_csv(analyze_case(case, pictures=False)[0])
         assert "Ekx_f" not in table and "Eky_f" not in table and len(table) == N_STEPS // WRITE_EVERY + 1
 
 
