@@ -121,8 +121,10 @@ def scale(
     rho_p: Annotated[float, typer.Option("--rho-p", help="particle density (kg/m^3)")] = Particles.rho_p,
     youngs_modulus: Annotated[float, typer.Option("--E", help="Young's modulus (Pa)")] = presets.E_REF,
     resolution: Resolution_ = presets.PAPER_RESOLUTION,
+    plot: Annotated[Path | None, typer.Option("--plot", help="draw J19 Fig. 1 with these scenes into FILE")] = None,
 ) -> None:
     """St, r_rho, Re, time scales and regime: Table 1, or a custom scene and its similar scenes."""
+    scenes: list[Scene] = []
     if d_p is None:
         rows, title = summary.table1(resolution), f"J19 Table 1 (h_i = {resolution} d_p)"
     else:
@@ -132,8 +134,13 @@ def scale(
         base = presets.preset(Regime.INERTIAL, Size.M, resolution).replace(
             name="custom", particles={"d_p": d_p, "rho_p": rho_p, "youngs_modulus": youngs_modulus}, fluid=fluid
         )
-        rows = [summary.summarize(base)] + [summary.summarize(s) for s in summary.similar_scenes(base)]
+        scenes = [base, *summary.similar_scenes(base)]
+        rows = [summary.summarize(s) for s in scenes]
         title = "custom scene, then its similar scenes (mu_f ~ d^1.5, E ~ d; J19 eqs. 16, 23)"
+    if plot is not None:
+        from cfdem_collapse.analysis import phase_diagram  # matplotlib: imported only for a plot
+
+        (err if fmt is OutputFormat.JSON else out).print(f"wrote {phase_diagram.draw(plot, scenes)}")
     if fmt is OutputFormat.JSON:
         print(json.dumps([r.as_dict() for r in rows], indent=2))
         return

@@ -58,7 +58,11 @@ class MissingFileError(CollapseError, FileNotFoundError):
     """A file or folder the command needs is not there (a scene file, a case folder, a run's dumps)."""
 
 
-class CaseExistsError(CollapseError, FileExistsError):
+class OutputExistsError(CollapseError, FileExistsError):
+    """A command would overwrite a file that is already there (a figure, a study folder's file)."""
+
+
+class CaseExistsError(OutputExistsError):
     """Rendering would overwrite a file with different content (a rendered case is immutable)."""
 
 

@@ -2,7 +2,8 @@
 
 collapse (the installed command line), liggghts (Debian's binary), foam (an
 OpenFOAM utility with Debian's environment, cfdem_collapse.run.solver_env),
-foam_header (the FoamFile header of a hand-written dictionary), and the
+foam_header (the FoamFile header of a hand-written dictionary), dry_collapse
+(one FM run shared by tests/run and tests/analysis), and the
 LIGGGHTS snippets of the tests' own small scenes (the rendered cases use
 case_templates/). Each runner fails the test with the tail of the solver's
 output unless it exits 0.
@@ -14,6 +15,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+from typer.testing import CliRunner
+
+from cfdem_collapse.cli import app
 from cfdem_collapse.run.solver_env import run_foam
 
 #: The `collapse` entry point of the environment running the tests.
@@ -91,3 +96,27 @@ create_atoms 1 region seed
 set group all diameter 0.002 density 2650
 """
     )
+
+
+# --- shared runs -----------------------------------------------------------------
+
+#: h_i / d_p of the shared dry collapse (about a minute of LIGGGHTS on one core).
+DRY_RESOLUTION = 10
+
+
+@pytest.fixture(scope="session")
+def dry_collapse(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The FM preset at h_i = 10 d_p run on Debian's LIGGGHTS and analysed, both through the CLI.
+
+    ~1000 grains on a base of ~570. Run once per session: tests/run checks the
+    run and its series, tests/analysis the figures made from it. Tests must
+    not write into it (copy it first).
+    """
+    case = tmp_path_factory.mktemp("dry") / "FM"
+    runner = CliRunner()
+    args = ["run", "--regime", "free-fall", "--size", "M", "--resolution", str(DRY_RESOLUTION), "--out", str(case)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    result = runner.invoke(app, ["analyze", str(case)])
+    assert result.exit_code == 0, result.output
+    return case

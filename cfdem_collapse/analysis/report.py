@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cfdem_collapse.analysis import figures
+from cfdem_collapse.analysis import deposit, figures, phase_diagram, snapshots
 from cfdem_collapse.analysis.series import series
 from cfdem_collapse.case.paths import CasePaths
 from cfdem_collapse.errors import MissingFileError
@@ -13,11 +13,15 @@ from cfdem_collapse.output.foam_fields import merge_fluid_energies
 from cfdem_collapse.scene.definition import Scene
 
 
-def analyze_case(case: Path) -> tuple[Path, list[Path]]:
+def analyze_case(case: Path, pictures: bool = True) -> tuple[Path, list[Path]]:
     """Analyse the particle dumps of a case; returns the series file and the figures.
 
     Where the case has CFD output, series.csv also gets the fluid energies
-    Ekx_f, Eky_f at the frame times (fluid.merge_fluid_energies).
+    Ekx_f, Eky_f at the frame times (fluid.merge_fluid_energies). The figures
+    are J19's: Figs. 7-8 and the flow-depth profiles (figures.draw), the
+    snapshots of Fig. 3, the deposit of Fig. 5 and the phase diagram of Fig. 1
+    with this case marked (the last three, ~5 s of rendering, only with
+    `pictures`); they are redrawn by every analysis.
     """
     case_paths = CasePaths(case)
     if not case_paths.scene.exists():
@@ -29,4 +33,11 @@ def analyze_case(case: Path) -> tuple[Path, list[Path]]:
     post.mkdir(exist_ok=True)
     table.to_csv(post / "series.csv", index=False)
     profiles.to_csv(post / "profiles.csv", index=False)
-    return post / "series.csv", figures.draw(table, profiles, scene, case_paths.figures)
+    out = case_paths.figures
+    paths = figures.draw(table, profiles, scene, out)
+    if not pictures:
+        return post / "series.csv", paths
+    paths.append(snapshots.draw(snapshots.snapshots(case, scene), scene, out / "snapshots.png"))
+    paths.append(deposit.draw(deposit.deposit(read_frames(case_paths.dumps), scene), scene, out / "deposit.png"))
+    paths.append(phase_diagram.draw(out / "phase_diagram.png", [scene], replace=True))
+    return post / "series.csv", paths

@@ -359,6 +359,12 @@ def fall(folder: Path, **values: object) -> None:
     liggghts(folder, "-in", "in.test")
 
 
+def resting_grain_dumps(folder: Path, dt: float, every: int, steps: int) -> None:
+    """Text dumps (dump.<step>.liggghts) of eight grains at rest, a frame every `every` steps:
+    the particle side of a coupled case's output, with frames at the CFD write times."""
+    fall(folder, dt=dt, every=every, steps=steps, text="dump.*.liggghts", gravity="", vtk="")
+
+
 def test_liggghts_custom_vtk_matches_text_dump(tmp_path: Path) -> None:
     """dump custom/vtk (legacy POLYDATA, read by pyvista) and dump custom of the same free fall agree."""
     fall(
@@ -389,20 +395,12 @@ def test_series_gets_fluid_energies_at_frame_times(
     """analyze_case: Ekx_f, Eky_f in series.csv where CFD output exists (serial or decomposed), absent otherwise."""
     every = DEM_STEPS_PER_CFD_STEP * WRITE_EVERY  # a frame per CFD write, as in a coupled run
     dumps = tmp_path / "dumps"
-    fall(
-        dumps,
-        dt=scene.dt,
-        every=every,
-        steps=N_STEPS * DEM_STEPS_PER_CFD_STEP,
-        text="dump.*.liggghts",
-        gravity="",
-        vtk="",
-    )
+    resting_grain_dumps(dumps, scene.dt, every, N_STEPS * DEM_STEPS_PER_CFD_STEP)
     for key in (("ascii", 1), ("binary", 2)):
         case = tmp_path / f"case{key[1]}"
         shutil.copytree(runs[key], case)
         shutil.copytree(dumps, case / DUMP_DIR)
-        series_file, _ = analyze_case(case)
+        series_file, _ = analyze_case(case, pictures=False)
         table = pd.read_csv(series_file)
         energies = fluid.fluid_energies(case)
         assert len(table) == len(energies) == N_STEPS // WRITE_EVERY + 1
@@ -411,7 +409,7 @@ def test_series_gets_fluid_energies_at_frame_times(
         assert (table["Ekx_f"].iloc[1:] > 0).all()
     # a frame without a CFD time directory gets NaN
     shutil.rmtree(tmp_path / "case1" / "CFD" / fluid.foam_times(tmp_path / "case1" / "CFD")[2].name)
-    table = pd.read_csv(analyze_case(tmp_path / "case1")[0])
+    table = pd.read_csv(analyze_case(tmp_path / "case1", pictures=False)[0])
     assert table["Ekx_f"].isna().tolist() == [False, False, True, False, False, False]
     # a rendered case that has not run (0/ only) and a dry case: no fluid columns
     dry_scene = preset("free-fall", "M", RESOLUTION)
@@ -422,7 +420,7 @@ def test_series_gets_fluid_energies_at_frame_times(
             render_case(scene_of, case)
         shutil.copytree(dumps, case / DUMP_DIR)
         assert not fluid.has_fluid_output(case)
-        table = pd.read_csv(analyze_case(case)[0])
+        table = pd.read_csv(analyze_case(case, pictures=False)[0])
         assert "Ekx_f" not in table and "Eky_f" not in table and len(table) == N_STEPS // WRITE_EVERY + 1
 
 
