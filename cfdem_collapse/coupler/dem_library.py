@@ -9,6 +9,7 @@ into the per-atom arrays that ``couple/cfd/force*`` registered (``dragforce``; w
 C API used (``library.h``; all symbols are exported unmangled by ``libliggghts.so.3``)::
 
     void  lammps_open_no_mpi(int argc, char **argv, void **ptr)   # calls MPI_Init if needed
+    void  lammps_open(int argc, char **argv, MPI_Comm comm, void **ptr)  # on the ranks of comm
     void  lammps_close(void *ptr)
     void  lammps_file(void *ptr, const char *path)
     char *lammps_command(void *ptr, const char *cmd)              # returns the command name, not owned
@@ -59,14 +60,20 @@ Facts verified on this machine (LIGGGHTS 3.8.0, Debian 12; see tests/test_dem_li
   ``WARNING! Style collision detected!`` lines to stderr (the granular model registry is global);
   MPI_Init happens once per process (~0.3 s), later opens cost ~0.1 s. ``MPI_Finalize`` is never
   called by ``lammps_close``; the process still exits cleanly.
+* **On MPI ranks** (``comm``: an mpi4py communicator; ``lammps_open`` with its handle; Debian's
+  libliggghts3 links Open MPI's libmpi.so.40, and PyPI's mpi4py wheel loads the same library at run
+  time) every rank hosts its part of LIGGGHTS' own domain decomposition (the script's
+  ``processors`` grid): the per-atom arrays hold that rank's ``nlocal`` owned atoms (ghosts
+  follow them, unused here), every command and run is collective (all ranks issue the same calls in
+  the same order), and only rank 0 writes the ``-screen`` file (the others get ``screen = NULL``).
 * **``run N pre no post no``** skips ``init()``+``setup()`` (no forced re-neighbor, no sort, no force
   recomputation) and the timing summary. It is valid only if nothing changed since the previous
   run (no new fix/compute/dump, no timestep change...). A trajectory in many ``pre no`` chunks is
   bit-identical to one long run (verified with 768 colliding grains, 2000 steps, even with
   ``atom_modify sort 1 0.0``). ``pre yes`` chunks are a different integrator: setup re-sorts and
   re-evaluates every force with the full-step v (the loop uses the half-step v in dissipative
-  contact and Ksl forces), and costs ~1 ms per call for 2000 grains. `run` chooses ``pre yes`` automatically when a command or file was
-  issued since the last run.
+  contact and Ksl forces), and costs ~1 ms per call for 2000 grains. `run` chooses ``pre yes``
+  automatically when a command or file was issued since the last run.
 """
 
 from __future__ import annotations
@@ -79,12 +86,12 @@ import re
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Self, TypeVar
+from typing import Any, NamedTuple, Self, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["Liggghts", "LiggghtsError", "check_script", "find_library", "run_isolated", "screen_error"]
+__all__ = ["AtomViews", "Liggghts", "LiggghtsError", "check_script", "find_library", "run_isolated", "screen_error"]
 
 #: Environment variable that overrides the library path.
 LIBRARY_ENV = "CFDEM_LIGGGHTS_LIB"
@@ -139,6 +146,9 @@ def _load(path: str) -> ctypes.CDLL:
     vp, cp = ctypes.c_void_p, ctypes.c_char_p
     lib.lammps_open_no_mpi.argtypes = [ctypes.c_int, ctypes.POINTER(cp), ctypes.POINTER(vp)]
     lib.lammps_open_no_mpi.restype = None
+    # Open MPI's MPI_Comm is a pointer (ompi_communicator_t *): mpi4py's handle value, passed by value
+    lib.lammps_open.argtypes = [ctypes.c_int, ctypes.POINTER(cp), vp, ctypes.POINTER(vp)]
+    lib.lammps_open.restype = None
     lib.lammps_close.argtypes = [vp]
     lib.lammps_close.restype = None
     lib.lammps_file.argtypes = [vp, cp]
@@ -158,8 +168,19 @@ def _load(path: str) -> ctypes.CDLL:
 _DOUBLE = ctypes.sizeof(ctypes.c_double)
 
 
+class AtomViews(NamedTuple):
+    """Views (no copies) on one rank's per-atom arrays, local order; see `Liggghts.views`."""
+
+    x: NDArray[np.float64]  #: (n_local, 3) positions, m
+    v: NDArray[np.float64]  #: (n_local, 3) velocities, m/s
+    radius: NDArray[np.float64]  #: (n_local,) m
+    dragforce: NDArray[np.float64]  #: (n_local, 3) explicit fluid force, N
+    ksl: NDArray[np.float64]  #: (n_local,) implicit drag coefficient K_i, kg/s
+    uf: NDArray[np.float64]  #: (n_local, 3) fluid velocity at the particle, m/s
+
+
 class Liggghts:
-    """One LIGGGHTS instance hosted in this process (serial: one MPI rank, so local atoms = all atoms).
+    """One LIGGGHTS instance hosted in this process: serial, or this rank's part of an MPI run (``comm``).
 
     Parameters
     ----------
@@ -175,6 +196,9 @@ class Liggghts:
         Further command-line arguments, e.g. ``["-var", "n", "10"]``.
     library:
         Path of ``libliggghts.so``; default `find_library`.
+    comm:
+        An mpi4py communicator whose ranks together host one LIGGGHTS (``lammps_open``); None: this
+        process alone (``lammps_open_no_mpi``). Every rank of ``comm`` must make the same calls.
 
     Array accessors return **copies** (float64 / int32) in the current **local order**; that order
     is valid until the next `run`/`command`/`file`. `set_coupling` writes in that same order.
@@ -189,6 +213,7 @@ class Liggghts:
         logfile: Path | None = None,
         args: Sequence[str] = (),
         library: str | None = None,
+        comm: Any = None,
     ) -> None:
         self.cwd = Path(cwd).resolve()
         self.log = Path(log).resolve()
@@ -203,9 +228,14 @@ class Liggghts:
         handle = ctypes.c_void_p()
         self.log.parent.mkdir(parents=True, exist_ok=True)
         with self._in_cwd():
-            self._lib.lammps_open_no_mpi(len(argv), c_argv, ctypes.byref(handle))
+            if comm is None:
+                self._lib.lammps_open_no_mpi(len(argv), c_argv, ctypes.byref(handle))
+            else:
+                from mpi4py import MPI
+
+                self._lib.lammps_open(len(argv), c_argv, ctypes.c_void_p(MPI._handleof(comm)), ctypes.byref(handle))
         if not handle.value:
-            raise LiggghtsError("lammps_open_no_mpi returned no instance")
+            raise LiggghtsError("lammps_open returned no instance")
         self._handle = handle
 
     # ---------------------------------------------------------------- lifecycle
@@ -251,11 +281,29 @@ class Liggghts:
         flush_c_stdio()
 
     # ---------------------------------------------------------------- input
-    def file(self, path: Path | str) -> None:
-        """Execute an input script (a relative path is resolved against `cwd`)."""
+    def file(self, path: Path | str, *, processors: str | None = None) -> None:
+        """Execute an input script (a relative path is resolved against `cwd`).
+
+        ``processors`` replaces the arguments of the script's one ``processors`` command (e.g.
+        ``"1 1 2"``) without touching the file: the script is then fed line by line, so it must not
+        use ``&`` continuations or ``jump``/``label`` (refused with `LiggghtsError`).
+        """
         self._needs_setup = True
-        with self._in_cwd():
-            self._lib.lammps_file(self._h(), str(path).encode())
+        if processors is None:
+            with self._in_cwd():
+                self._lib.lammps_file(self._h(), str(path).encode())
+            return
+        lines = (self.cwd / path).read_text().splitlines()
+        words = [line.split("#", 1)[0].split() for line in lines]
+        grid_lines = [i for i, w in enumerate(words) if w and w[0] == "processors"]
+        if len(grid_lines) != 1 or any(w and (w[-1].endswith("&") or w[0] in ("jump", "label")) for w in words):
+            raise LiggghtsError(
+                f"{path}: replacing the processor grid needs exactly one 'processors' line and no '&', jump or label "
+                f"(found {len(grid_lines)} processors lines)"
+            )
+        lines[grid_lines[0]] = f"processors {processors}"
+        for line in lines:
+            self._command(line)
 
     def command(self, cmd: str) -> None:
         """Execute one input line. An invalid command terminates the process (module doc)."""
@@ -362,6 +410,35 @@ class Liggghts:
         """Copy of a per-atom scalar property (``fix property/atom ... scalar``), e.g. ``"Ksl"``."""
         return self._vec_view(self._fix_ptr(fix_id, False), f"per-atom vector of fix {fix_id!r}").copy()
 
+    # ---------------------------------------------------------------- zero-copy views
+    def views(self, *, coupling: bool = True) -> AtomViews:
+        """numpy views on LIGGGHTS' own per-atom arrays (x, v, radius; dragforce, Ksl, uf), local order.
+
+        No copy: writing into ``dragforce``/``ksl``/``uf`` is writing into the arrays of
+        ``couple/cfd/force/implicit`` (fix_cfd_coupling_force_implicit.cpp), exactly what
+        `set_coupling` does. The views are valid only until the next `run`/`command`/`file` (atom
+        sorting and insertion move the arrays): take them again after every run. ``coupling=False``
+        (a script without the coupling fixes) leaves the three coupling views empty.
+        """
+        if coupling and not self._has_run:
+            raise LiggghtsError(
+                "coupling views before the first run: LIGGGHTS re-allocates and zeroes the couple/cfd/force* "
+                "arrays in the first run's init/setup, so call run(0) first"
+            )
+        x = self._rows_view(self._atom_ptr("x"), "atom array 'x'")
+        v = self._rows_view(self._atom_ptr("v"), "atom array 'v'")
+        radius = self._vec_view(self._atom_ptr("radius"), "atom vector 'radius'")
+        if not coupling:
+            return AtomViews(x, v, radius, np.empty((0, 3)), np.empty(0), np.empty((0, 3)))
+        return AtomViews(
+            x,
+            v,
+            radius,
+            self._rows_view(self._fix_ptr("dragforce", True), "dragforce (fix couple/cfd/force*)"),
+            self._vec_view(self._fix_ptr("Ksl", False), "Ksl (fix couple/cfd/force/implicit)"),
+            self._rows_view(self._fix_ptr("uf", True), "uf (fix couple/cfd/force/implicit)"),
+        )
+
     # ---------------------------------------------------------------- public state (copies)
     def positions(self) -> NDArray[np.float64]:
         """(n_local, 3) copy of x, local order."""
@@ -438,7 +515,7 @@ class Liggghts:
         if update_force:
             force = self._rows_view(self._atom_ptr("f"), "atom array 'f'")
             force += values[0] - targets[0][0]
-        for (view, _, _, _), arr in zip(targets, values):
+        for (view, _, _, _), arr in zip(targets, values, strict=True):
             view[...] = arr
 
 

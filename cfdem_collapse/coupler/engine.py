@@ -1,21 +1,28 @@
 """The built-in CFD-DEM coupling loop: cfdemSolverPiso's algorithm with LIGGGHTS in-process.
 
-One CFD step per coupling interval (facts 1.1; "facts" is
-../shared/reference/cfdemcoupling-facts.md):
+One CFD step per coupling interval, in the order of cfdemSolverPiso.C (``particleCloud.evolve``
+before the PISO loop):
 
-1. read x, v, radius from LIGGGHTS (state at t_k);
-2. voidfraction (divided, alphaMin) and the cell-averaged particle velocity;
-3. per particle, with the fluid of t_k: Di Felice coefficient K_i on the
-   slip u_f - v_i (eqs. C.10-C.12), handed to LIGGGHTS as Ksl and uf, so
-   couple/cfd/force/implicit applies K_i (u_f - v) with the current v at every
-   DEM step (stable whatever tau_p / T_c); gradP, viscous and Archimedes
-   forces as an explicit dragforce (facts 2.3);
-4. the fluid step t_k -> t_k+1 with the implicit momentum source
-   -K_sl (U - Us_K), K_sl = sum_i w_ic K_i / V_c and Us_K the K-weighted particle
-   velocity, so that the fluid loses exactly the momentum the grains gain
-   (CFDEM's implicitCouple builds K_sl from force magnitudes, facts 4.5; the two
-   agree when the slips in a cell are aligned);
-5. LIGGGHTS runs couplingInterval steps (its own dumps and restarts).
+1. read x, v, radius of LIGGGHTS' own per-atom arrays (state at t_k; views, no copies);
+2. the exchange (`exchange.Exchange`): voidfraction (divided, alphaMin), Di Felice K_i on the slip
+   u_f - v_i with the fluid of t_k (DiFeliceDrag.C), written in place as the ``Ksl`` and ``uf`` of
+   ``couple/cfd/force/implicit`` (fix_cfd_coupling_force_implicit.cpp: K_i (u_f - v) with the
+   current v at every DEM step, stable whatever tau_p / T_c), gradP, viscous and Archimedes forces
+   as its explicit ``dragforce`` (gradPForce.C, viscForce.C, Archimedes.C), and the cell sums
+   K_sl = sum_i w_ic K_i / V_c and Us_K (the K-weighted particle velocity);
+3. the fluid step t_k -> t_k+1 with the implicit momentum source -K_sl (U - Us_K), so that the fluid
+   loses exactly the momentum the grains gain (implicitCouple.C builds K_sl from force magnitudes;
+   the two agree when the slips in a cell are aligned);
+4. LIGGGHTS runs couplingInterval steps (``run N pre no``, its own dumps and restarts).
+
+On MPI ranks (``mpirun -np N python -m mpi4py -m cfdem_collapse.coupler CASE``) LIGGGHTS runs its own
+domain decomposition on the N ranks (``lammps_open`` with the world communicator); the DEM script's
+processor grid is replaced by a split of the periodic width z, ``1 1 N`` (the fluid is not decomposed
+here and LIGGGHTS 3.8 has no ``balance``: a z split gives every rank a slab of the whole column at all
+times, where the scene's x split for decomposePar would leave the column on one rank). Each rank
+deposits its own atoms; the cell sums are added over the ranks (Allreduce), so each rank computes
+the same fluid (``FLUID_PLACEMENT = "replicated"``) or rank 0 alone does and broadcasts u, grad p and
+div tau (``"root"``). Rank 0 writes the fluid fields and prints the progress.
 
 At every write interval the fluid fields go to CFD/<t>/ in OpenFOAM format
 (U, p, voidfraction, Us, Ksl) and LIGGGHTS writes the checkpoint
@@ -25,23 +32,22 @@ output reads like a CFDEM run and `--resume` restarts from the last write.
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from foamlib import FoamFile
 
 from cfdem_collapse.case.cfd import cfd_context
-from cfdem_collapse.coupler import models
 from cfdem_collapse.coupler.dem_library import Liggghts
+from cfdem_collapse.coupler.exchange import Exchange
 from cfdem_collapse.coupler.fluid import Boundaries, FluidSolver, StepReport
 from cfdem_collapse.coupler.models import BoxMesh
 from cfdem_collapse.scene.definition import Scene
-from cfdem_collapse.scene.scaling import G
 
 RESUME_ENV = "CFDEM_COLLAPSE_RESUME"
 #: Pressure-CG iterations above which the AMG hierarchy is rebuilt. In a collapse the first
@@ -49,18 +55,44 @@ RESUME_ENV = "CFDEM_COLLAPSE_RESUME"
 #: with thresholds 12, 20, 30 and never), so the solver's default of 12 only rebuilds in vain.
 AMG_REBUILD_ITERATIONS = 30
 CHECKPOINT = "../DEM/post/restart/liggghts.restartCFDEM"
+#: Where the fluid is solved on several ranks: "replicated" (every rank, no broadcast) or "root".
+FLUID_PLACEMENT_ENV = "CFDEM_COLLAPSE_FLUID"
+FLUID_PLACEMENTS = ("replicated", "root")
+#: The line the coupler prints at the end: wall time per coupling step of each part (benchmarks read it).
+SPLIT_PREFIX = "coupling split"
+
+
+@dataclass
+class StepTimes:
+    """Cumulative wall time (s) of the parts of the coupling steps, on this rank."""
+
+    dem: float = 0.0  #: LIGGGHTS' run of couplingInterval steps
+    exchange: float = 0.0  #: voidfraction, drag, cell sums (incl. the MPI sums)
+    reduce: float = 0.0  #: the MPI sums of the exchange (part of `exchange`)
+    fluid_fields: float = 0.0  #: u, grad p, div tau at the cells for the exchange (incl. broadcast)
+    fluid: float = 0.0  #: FluidSolver.step (momentum, pressure, correctors)
+    output: float = 0.0  #: OpenFOAM fields and LIGGGHTS checkpoints
+    total: float = 0.0  #: the whole loop; total - the parts above = Python overhead
+    steps: int = 0
+
+    def split(self) -> str:
+        """One line: milliseconds per coupling step of each part, and the overhead."""
+        n = max(self.steps, 1)
+        parts = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("total", "steps")}
+        overhead = self.total - sum(v for k, v in parts.items() if k != "reduce")
+        text = " ".join(f"{k}={1e3 * v / n:.4g}" for k, v in parts.items())
+        return f"{SPLIT_PREFIX} (ms per step, {self.steps} steps): {text} overhead={1e3 * overhead / n:.4g}"
 
 
 @dataclass(frozen=True)
 class CouplingState:
-    """What one exchange computed: per-particle coupling and per-cell fields (flat, blockMesh order)."""
+    """The cell fields of the last exchange (flat, blockMesh order): the coupler's buffers, valid until
+    the next step. The per-particle coupling (K_i, uf, dragforce) lives in LIGGGHTS' arrays: read it
+    with `Liggghts.fix_vector` ("Ksl") and `Liggghts.fix_array` ("uf", "dragforce")."""
 
     eps: np.ndarray
     ksl: np.ndarray
     us_k: np.ndarray
-    k: np.ndarray
-    uf: np.ndarray
-    force: np.ndarray
 
 
 def flat(field: np.ndarray) -> np.ndarray:
@@ -75,56 +107,76 @@ def grid(values: np.ndarray, mesh: BoxMesh) -> np.ndarray:
 
 
 class Coupler:
-    """Couples a FluidSolver and the particles of a hosted LIGGGHTS (fluid density rho_f, viscosity nu)."""
+    """Couples a FluidSolver and the particles of a hosted LIGGGHTS (fluid density rho_f, viscosity nu).
 
-    def __init__(self, fluid: FluidSolver, mesh: BoxMesh, rho_f: float, nu: float, alpha_min: float) -> None:
-        self.fluid, self.mesh, self.alpha_min = fluid, mesh, alpha_min
-        self.rho_f, self.nu = rho_f, nu
-        self.eps_old: np.ndarray | None = None
+    ``comm``: the mpi4py communicator LIGGGHTS runs on (None: one process). ``fluid_on_root``: only
+    rank 0 solves the fluid (``fluid`` is None on the others) and broadcasts its fields; else every
+    rank solves the same fluid from the same (summed) cell arrays.
+    """
+
+    def __init__(
+        self,
+        fluid: FluidSolver | None,
+        mesh: BoxMesh,
+        rho_f: float,
+        nu: float,
+        alpha_min: float,
+        comm: Any = None,
+        fluid_on_root: bool = False,
+    ) -> None:
+        self.fluid, self.mesh = fluid, mesh
+        self.comm = comm if comm is not None and comm.size > 1 else None
+        self.broadcast = self.comm is not None and fluid_on_root
+        rank = 0 if self.comm is None else self.comm.rank
+        if (fluid is None) != (self.broadcast and rank > 0):
+            raise ValueError(f"rank {rank}: the fluid solver is {'missing' if fluid is None else 'not expected'}")
+        self.exchange = Exchange(mesh, rho_f, nu, alpha_min, self.comm)
+        self.fields = np.zeros((3, mesh.n_cells, 3))  # u, grad p, div tau of t_k at the cells
         self.last_report: StepReport | None = None
+        self.times = StepTimes()
+        self._steps = 0
 
-    def exchange(self, x: np.ndarray, v: np.ndarray, radius: np.ndarray) -> CouplingState:
-        """Steps 2-3: the coupling of the current particle state with the current fluid."""
-        mesh = self.mesh
-        # divided + voidfraction + cell sums as compiled passes over the (n, 29) marker cells;
-        # same sums in the same order as models.divided/voidfraction/cell_sum/cell_average
-        weight = 1.0 / len(models.DIVIDED_POINTS)
-        volume = 4.0 / 3.0 * math.pi * radius**3
-        cells, centre_cell = models.divided_cells(x, radius, mesh)
-        eps = models.deposit_volume(cells, volume, weight, mesh.n_cells, mesh.cell_volume, self.alpha_min)
-        inside = centre_cell >= 0
-        centre = np.where(inside, centre_cell, 0)
-        u_cell = flat(self.fluid.u)
-        uf = np.where(inside[:, None], u_cell[centre], 0.0)
-        k = models.difelice_coefficient(2 * radius, eps[centre], uf - v, self.rho_f, self.nu)
-        k = np.where(inside, k, 0.0)
-        grad_p, div_tau = flat(self.fluid.grad_p()), flat(self.fluid.div_tau())
-        force = volume[:, None] * (-self.rho_f * grad_p[centre] + div_tau[centre])  # gradPForce + viscForce
-        force[:, 1] += self.rho_f * volume * G  # Archimedes: -rho_f V g, with g = (0, -G, 0)
-        force = np.where(inside[:, None], force, 0.0)
-        ksum, us_k = models.deposit_weighted(cells, k, np.ascontiguousarray(v, dtype=float), weight, mesh.n_cells)
-        ksl = ksum / mesh.cell_volume
-        return CouplingState(eps, ksl, us_k, k, uf, force)
+    def _fluid_fields(self) -> None:
+        """u, grad p, div tau of the current fluid into `fields` (rank 0 broadcasts them if it alone solves)."""
+        start = time.perf_counter()
+        if self.fluid is not None:
+            for out, value in zip(self.fields, (self.fluid.u, self.fluid.grad_p(), self.fluid.div_tau()), strict=True):
+                out[...] = flat(value)
+        if self.broadcast:
+            self.comm.Bcast(self.fields, root=0)
+        self.times.fluid_fields += time.perf_counter() - start
 
     def advance(self, dem: Liggghts, n_dem_steps: int) -> CouplingState:
         """One coupling step: exchange at t_k, fluid t_k -> t_k+1, then n_dem_steps of DEM with the forces."""
-        state = self.exchange(dem.positions(), dem.velocities(), dem.radii())
-        dem.set_coupling(state.force, state.k, state.uf)
-        self.fluid_step(state)
+        times = self.times
+        self._fluid_fields()
+        start = time.perf_counter()
+        reduced = self.exchange.reduce_time
+        self.exchange.compute(dem.views(), self.fields[0], self.fields[1], self.fields[2])
+        times.reduce += self.exchange.reduce_time - reduced
+        times.exchange += time.perf_counter() - start
+        self.fluid_step()
+        start = time.perf_counter()
         dem.run(n_dem_steps)
-        return state
+        times.dem += time.perf_counter() - start
+        times.steps += 1
+        return CouplingState(self.exchange.eps, self.exchange.ksl, self.exchange.us_k)
 
-    def fluid_step(self, state: CouplingState) -> None:
-        """Step 4: advance the fluid with the implicit momentum exchange."""
-        eps = grid(state.eps, self.mesh)
-        report = self.fluid.step(
+    def fluid_step(self) -> None:
+        """Step 3: advance the fluid with the implicit momentum exchange of the last exchange."""
+        self._steps += 1
+        if self.fluid is None:
+            return
+        start = time.perf_counter()
+        ex = self.exchange
+        eps = grid(ex.eps, self.mesh)
+        self.last_report = self.fluid.step(
             alpha=eps,
-            alpha_old=eps if self.eps_old is None else self.eps_old,
-            ksl=grid(state.ksl, self.mesh),
-            us=grid(state.us_k, self.mesh),
+            alpha_old=eps if self._steps == 1 else grid(ex.eps_previous, self.mesh),
+            ksl=grid(ex.ksl, self.mesh),
+            us=grid(ex.us_k, self.mesh),
         )
-        self.eps_old = eps
-        self.last_report = report
+        self.times.fluid += time.perf_counter() - start
 
 
 def latest_time(case: Path) -> tuple[float, Path | None]:
@@ -139,52 +191,92 @@ def latest_time(case: Path) -> tuple[float, Path | None]:
     return best
 
 
+def z_split(n_ranks: int, nz: int) -> str:
+    """LIGGGHTS processor grid of the built-in coupler on n_ranks: the periodic width z in n_ranks slabs.
+
+    Each slab keeps at least one CFD cell of width (n_ranks <= nz), so that a rank's subdomain is
+    wider than the neighbour cutoff of the grains (a cell is 2 d_p in the presets).
+    """
+    if not 1 <= n_ranks <= nz:
+        raise ValueError(
+            f"--np {n_ranks}: the built-in coupler splits LIGGGHTS along the periodic width z, which has "
+            f"nz = {nz} cells (domain.W / numerics.cell_size); use 1 <= --np <= {nz}"
+        )
+    return f"1 1 {n_ranks}"
+
+
+def world() -> Any:
+    """MPI_COMM_WORLD (mpi4py), of size 1 when not launched by mpirun."""
+    from mpi4py import MPI
+
+    return MPI.COMM_WORLD
+
+
 def run(case: Path) -> None:
-    """Run the coupled case to its end time, printing 'Time = t' lines (progress) to stdout."""
+    """Run the coupled case to its end time; rank 0 prints 'Time = t' lines (progress) to stdout."""
     case = case.resolve()
     scene = Scene.load(case / "scene.toml")
     ctx = cfd_context(scene)
     mesh = BoxMesh(ctx["nx"], ctx["ny"], ctx["nz"], ctx["cell_size"])
-    fluid = FluidSolver(
-        (mesh.nx, mesh.ny, mesh.nz),
-        mesh.h,
-        ctx["nu"],
-        ctx["rho_f"],
-        ctx["dt"],
-        Boundaries.scene_box(),
-        ddt_alpha=False,
-        amg_rebuild_iterations=AMG_REBUILD_ITERATIONS,
-    )
-    coupler = Coupler(fluid, mesh, ctx["rho_f"], ctx["nu"], ctx["alpha_min"])
+    comm = world()
+    rank0 = comm.rank == 0
+    placement = os.environ.get(FLUID_PLACEMENT_ENV, FLUID_PLACEMENTS[0])
+    if placement not in FLUID_PLACEMENTS:
+        raise SystemExit(f"{FLUID_PLACEMENT_ENV} = {placement!r}: choose one of {'|'.join(FLUID_PLACEMENTS)}")
+    on_root = placement == "root" and comm.size > 1
+    fluid = None
+    if rank0 or not on_root:
+        fluid = FluidSolver(
+            (mesh.nx, mesh.ny, mesh.nz),
+            mesh.h,
+            ctx["nu"],
+            ctx["rho_f"],
+            ctx["dt"],
+            Boundaries.scene_box(),
+            ddt_alpha=False,
+            amg_rebuild_iterations=AMG_REBUILD_ITERATIONS,
+        )
+    coupler = Coupler(fluid, mesh, ctx["rho_f"], ctx["nu"], ctx["alpha_min"], comm, fluid_on_root=on_root)
     start = 0
     if os.environ.get(RESUME_ENV) == "1":
         t0, time_dir = latest_time(case)
         if time_dir is None:
             raise SystemExit(f"{case}: nothing to resume (no CFD time directory with U)")
-        u = np.asarray(FoamFile(time_dir / "U")["internalField"], dtype=float)
-        fluid.set_velocity(grid(u, mesh))
+        if fluid is not None:
+            u = np.asarray(FoamFile(time_dir / "U")["internalField"], dtype=float)
+            fluid.set_velocity(grid(u, mesh))
         start = round(t0 / ctx["dt"])
     n_steps, every, interval = ctx["n_cfd_steps"], ctx["write_every_cfd_steps"], ctx["coupling_interval"]
-    clock = time.perf_counter()
-    with Liggghts(cwd=case / "CFD", log=case / "logs" / "liggghts_coupled.screen") as dem:
-        dem.file("../DEM/in.liggghts_run")
+    processors = None if comm.size == 1 else z_split(comm.size, mesh.nz)
+    times = coupler.times
+    log = case / "logs" / "liggghts_coupled.screen"
+    with Liggghts(cwd=case / "CFD", log=log, comm=comm if comm.size > 1 else None) as dem:
+        dem.file("../DEM/in.liggghts_run", processors=processors)
         dem.run(0)
+        clock = time.perf_counter()
         for k in range(start, n_steps):
             coupler.advance(dem, interval)
             t = (k + 1) * ctx["dt"]
             report = coupler.last_report
-            print(
-                f"Time = {t:.10g}  continuity {report.continuity_error:.3g}  CFL {report.max_cfl:.3g}  "
-                f"wall {time.perf_counter() - clock:.1f} s",
-                flush=True,
-            )
+            if rank0 and report is not None:
+                print(
+                    f"Time = {t:.10g}  continuity {report.continuity_error:.3g}  CFL {report.max_cfl:.3g}  "
+                    f"wall {time.perf_counter() - clock:.1f} s",
+                    flush=True,
+                )
             if (k + 1) % every == 0 or k + 1 == n_steps:
-                fluid.write_openfoam(case / "CFD" / f"{t:.10g}")  # Us written: the drag-weighted one
+                written = time.perf_counter()
+                if fluid is not None and rank0:
+                    fluid.write_openfoam(case / "CFD" / f"{t:.10g}")  # Us written: the drag-weighted one
                 dem.command(f"write_restart {CHECKPOINT}")
+                times.output += time.perf_counter() - written
+            times.total = time.perf_counter() - clock
+    if rank0:
+        print(f"{times.split()} ranks={comm.size} fluid={placement if comm.size > 1 else 'serial'}", flush=True)
 
 
 def main(argv: list[str] | None = None) -> None:
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 1:
-        raise SystemExit("usage: python -m cfdem_collapse.coupler CASE")
+        raise SystemExit("usage: [mpirun -np N] python -m [mpi4py -m] cfdem_collapse.coupler CASE")
     run(Path(args[0]))

@@ -78,11 +78,10 @@ class ParticleCells:
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _divided_cells(x, radius, pts, nx, ny, nz, h, cells):
+def divided_marker_cells(x, radius, pts, nx, ny, nz, h, cells, centre):
     """cells[i, j] = flat cell of marker point j of particle i (points outside lumped into the
-    centre cell; a particle whose centre is outside has all -1). Returns the centre cells."""
+    centre cell; a particle whose centre is outside has all -1); centre[i] = its centre cell."""
     n, m = cells.shape
-    centre = np.empty(n, np.int64)
     for i in range(n):
         r = radius[i]
         for j in range(m):
@@ -104,48 +103,6 @@ def _divided_cells(x, radius, pts, nx, ny, nz, h, cells):
             elif c < 0:
                 c = centre[i]
             cells[i, j] = c
-    return centre
-
-
-@numba.njit(cache=True)
-def deposit_volume(cells, volume, weight, n_cells, cell_volume, alpha_min):
-    """eps = max(1 - sum_i w V_i / V_c, alpha_min), summed in the order of `voidfraction`."""
-    n, m = cells.shape
-    solid = np.zeros(n_cells)
-    for i in range(n):
-        if cells[i, 0] < 0:
-            continue
-        vw = volume[i] * weight
-        for j in range(m):
-            solid[cells[i, j]] += vw
-    eps = np.empty(n_cells)
-    for c in range(n_cells):
-        eps[c] = max(1.0 - solid[c] / cell_volume, alpha_min)
-    return eps
-
-
-@numba.njit(cache=True)
-def deposit_weighted(cells, weights, values, weight, n_cells):
-    """(sum_i w_ic weights_i, sum_i w_ic weights_i values_i / that sum) per cell, in the order of
-    `cell_sum` / `cell_average` (the average is 0 in empty cells)."""
-    n, m = cells.shape
-    nv = values.shape[1]
-    total = np.zeros(n_cells)
-    out = np.zeros((n_cells, nv))
-    for i in range(n):
-        if cells[i, 0] < 0:
-            continue
-        w = weight * weights[i]
-        for j in range(m):
-            c = cells[i, j]
-            total[c] += w
-            for k in range(nv):
-                out[c, k] += w * values[i, k]
-    for c in range(n_cells):
-        if total[c] > 0:
-            for k in range(nv):
-                out[c, k] /= total[c]
-    return total, out
 
 
 def divided_cells(x: np.ndarray, radius: np.ndarray, mesh: BoxMesh) -> tuple[np.ndarray, np.ndarray]:
@@ -154,7 +111,8 @@ def divided_cells(x: np.ndarray, radius: np.ndarray, mesh: BoxMesh) -> tuple[np.
     x = np.ascontiguousarray(x, dtype=float)
     radius = np.ascontiguousarray(radius, dtype=float)
     cells = np.empty((len(radius), len(DIVIDED_POINTS)), np.int64)
-    centre = _divided_cells(x, radius, DIVIDED_POINTS, mesh.nx, mesh.ny, mesh.nz, float(mesh.h), cells)
+    centre = np.empty(len(radius), np.int64)
+    divided_marker_cells(x, radius, DIVIDED_POINTS, mesh.nx, mesh.ny, mesh.nz, float(mesh.h), cells, centre)
     return cells, centre
 
 
@@ -209,8 +167,23 @@ def cell_sum(cells: ParticleCells, values: np.ndarray, mesh: BoxMesh) -> np.ndar
     return np.bincount(cells.cell, weights=cells.weight * values[cells.particle], minlength=mesh.n_cells)
 
 
+@numba.njit(cache=True, error_model="numpy")
+def difelice_scalar(d: float, eps: float, speed: float, rho_f: float, nu: float) -> float:
+    """Di Felice K_i (kg/s) of one particle of diameter d at voidfraction eps and slip speed |u_r|;
+    the formula of `difelice_coefficient` (DiFeliceDrag.C), compiled for the exchange kernels."""
+    re = eps * d * speed / nu
+    chi = 3.7 - 0.65 * math.exp(-0.5 * (1.5 - math.log10(re)) ** 2) if re > 0 else 3.7
+    cd_speed = (0.63 * math.sqrt(speed) + 4.8 * math.sqrt(nu / (eps * d))) ** 2
+    return 0.125 * rho_f * math.pi * d**2 * eps ** (2.0 - chi) * cd_speed
+
+
+_difelice_ufunc = numba.vectorize(["float64(float64, float64, float64, float64, float64)"], cache=True)(
+    difelice_scalar.py_func
+)
+
+
 def difelice_coefficient(d: np.ndarray, eps: np.ndarray, u_rel: np.ndarray, rho_f: float, nu: float) -> np.ndarray:
-    """Di Felice drag coefficient K_i (kg/s), F_i = K_i (u_f - v_i) (J19 eqs. C.10-C.12; facts 3).
+    """Di Felice drag coefficient K_i (kg/s), F_i = K_i (u_f - v_i) (J19 eqs. C.10-C.12; DiFeliceDrag.C).
 
         Re_p = eps d |u_r| / nu,  C_d = (0.63 + 4.8 / sqrt(Re_p))^2,
         chi = 3.7 - 0.65 exp(-(1.5 - log10 Re_p)^2 / 2),
@@ -218,12 +191,7 @@ def difelice_coefficient(d: np.ndarray, eps: np.ndarray, u_rel: np.ndarray, rho_
 
     C_d |u_r| is evaluated as (0.63 sqrt|u_r| + 4.8 sqrt(nu / (eps d)))^2, which
     is finite as Re_p -> 0, where K -> 2.88 pi rho_f nu d eps^(1 - chi) with
-    chi = 3.7 (0.96 x Stokes drag at eps = 1, facts 3).
+    chi = 3.7 (0.96 x Stokes drag at eps = 1).
     """
     speed = np.linalg.norm(u_rel, axis=-1)
-    re = eps * d * speed / nu
-    with np.errstate(divide="ignore"):
-        log_re = np.where(re > 0, np.log10(np.where(re > 0, re, 1.0)), -np.inf)
-    chi = 3.7 - 0.65 * np.exp(-0.5 * (1.5 - log_re) ** 2)
-    cd_speed = (0.63 * np.sqrt(speed) + 4.8 * np.sqrt(nu / (eps * d))) ** 2
-    return 0.125 * rho_f * math.pi * d**2 * eps ** (2.0 - chi) * cd_speed
+    return _difelice_ufunc(d, eps, speed, rho_f, nu)

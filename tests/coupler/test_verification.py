@@ -163,9 +163,10 @@ def test_settled_bed_stays_at_rest(settled_bed: tuple[Path, object]) -> None:
         grains = dem.types() == 1
         v = dem.velocities()[grains]
         r = dem.radii()[grains]
+        force, k, uf = dem.fix_array("dragforce")[grains], dem.fix_vector("Ksl")[grains], dem.fix_array("uf")[grains]
     volume = 4 / 3 * np.pi * r**3
     buoyant_weight = np.sum((scene.particles.rho_p - ctx["rho_f"]) * volume * G)
-    fluid_force_y = np.sum(state.force[grains, 1] + state.k[grains] * (state.uf[grains, 1] - v[:, 1]))
+    fluid_force_y = np.sum(force[:, 1] + k * (uf[:, 1] - v[:, 1]))
     archimedes = np.sum(ctx["rho_f"] * volume * G)
     assert np.abs(fluid.u).max() < 1e-9  # m/s; the grains' settling velocity is ~0.1 m/s
     assert np.abs(v).max() == 0.0

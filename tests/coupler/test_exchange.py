@@ -1,0 +1,71 @@
+"""The compiled exchange against the reference numpy models (same sums, same per-particle coupling)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cfdem_collapse.coupler import models
+from cfdem_collapse.coupler.dem_library import AtomViews
+from cfdem_collapse.coupler.exchange import Exchange
+from cfdem_collapse.coupler.models import BoxMesh
+from cfdem_collapse.scene.scaling import G
+
+MESH = BoxMesh(nx=6, ny=5, nz=4, h=2e-3)
+RHO_F, NU, ALPHA_MIN = 1000.0, 1e-6, 0.3
+
+
+def atoms(n: int, rng: np.random.Generator) -> AtomViews:
+    """n grains, some outside the mesh in x (no deposit) and beyond [0, W) in z (periodic)."""
+    x = rng.uniform([-1e-3, 1e-3, -2e-3], [13e-3, 9e-3, 10e-3], (n, 3))
+    return AtomViews(
+        x=x,
+        v=rng.normal(0, 0.1, (n, 3)),
+        radius=rng.uniform(0.3e-3, 0.6e-3, n),
+        dragforce=np.full((n, 3), np.nan),
+        ksl=np.full(n, np.nan),
+        uf=np.full((n, 3), np.nan),
+    )
+
+
+def test_exchange_matches_the_reference_models() -> None:
+    rng = np.random.default_rng(1)
+    grains = atoms(300, rng)
+    u, grad_p, div_tau = (rng.normal(0, s, (MESH.n_cells, 3)) for s in (0.05, 10.0, 3.0))
+    exchange = Exchange(MESH, RHO_F, NU, ALPHA_MIN)
+    exchange.compute(grains, u, grad_p, div_tau)
+
+    cells = models.divided(grains.x, grains.radius, MESH)
+    eps = models.voidfraction(cells, grains.radius, MESH, ALPHA_MIN)
+    assert np.allclose(exchange.eps, eps, rtol=0, atol=1e-14)
+    inside = cells.centre >= 0
+    assert 0 < inside.sum() < len(inside)
+    centre = np.where(inside, cells.centre, 0)
+    k = models.difelice_coefficient(2 * grains.radius, eps[centre], u[centre] - grains.v, RHO_F, NU)
+    k = np.where(inside, k, 0.0)
+    assert np.allclose(grains.ksl, k, rtol=1e-13, atol=0)
+    assert np.array_equal(grains.uf, np.where(inside[:, None], u[centre], 0.0))
+    volume = 4 / 3 * math.pi * grains.radius**3
+    force = volume[:, None] * (-RHO_F * grad_p[centre] + div_tau[centre])
+    force[:, 1] += RHO_F * volume * G
+    assert np.allclose(grains.dragforce, np.where(inside[:, None], force, 0.0), rtol=1e-13, atol=0)
+    assert np.allclose(exchange.ksl, models.cell_sum(cells, k, MESH) / MESH.cell_volume, rtol=1e-13, atol=0)
+    us_k = models.cell_average(cells, grains.v, k, MESH)
+    assert np.allclose(exchange.us_k, us_k, rtol=1e-12, atol=1e-15)
+
+
+def test_exchange_keeps_the_previous_voidfraction_and_grows_its_scratch() -> None:
+    rng = np.random.default_rng(2)
+    exchange = Exchange(MESH, RHO_F, NU, ALPHA_MIN)
+    zero = np.zeros((MESH.n_cells, 3))
+    first = atoms(10, rng)
+    exchange.compute(first, zero, zero, zero)
+    eps_first = exchange.eps.copy()
+    second = atoms(200, rng)  # more atoms than the scratch held
+    exchange.compute(second, zero, zero, zero)
+    assert np.array_equal(exchange.eps_previous, eps_first)
+    solid = np.sum((1 - exchange.eps) * MESH.cell_volume)
+    inside = models.divided(second.x, second.radius, MESH).centre >= 0
+    assert solid == pytest.approx(np.sum(4 / 3 * np.pi * second.radius[inside] ** 3), rel=1e-12)
