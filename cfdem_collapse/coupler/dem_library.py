@@ -64,8 +64,13 @@ Facts verified on this machine (LIGGGHTS 3.8.0, Debian 12; see tests/test_dem_li
   libliggghts3 links Open MPI's libmpi.so.40, and PyPI's mpi4py wheel loads the same library at run
   time) every rank hosts its part of LIGGGHTS' own domain decomposition (the script's
   ``processors`` grid): the per-atom arrays hold that rank's ``nlocal`` owned atoms (ghosts
-  follow them, unused here), every command and run is collective (all ranks issue the same calls in
-  the same order), and only rank 0 writes the ``-screen`` file (the others get ``screen = NULL``).
+  follow them, unused here), and every command and run is collective (all ranks issue the same calls
+  in the same order). LIGGGHTS opens the ``-screen`` file on rank 0 only and leaves ``screen = NULL``
+  on the others, where ``couple/cfd/force/implicit CrankNicolson`` then segfaults in its constructor
+  (an unguarded ``fprintf(screen, ...)`` in fix_cfd_coupling_force_implicit.cpp); so ranks > 0 get a
+  screen file of their own (``<log stem>.rank<r><suffix>``), set into ``LAMMPS::screen`` (lammps.h:
+  14 class pointers, then ``MPI_Comm world``, ``FILE *infile``, ``FILE *screen``; the layout is
+  checked against the communicator's handle before anything is written).
 * **``run N pre no post no``** skips ``init()``+``setup()`` (no forced re-neighbor, no sort, no force
   recomputation) and the timing summary. It is valid only if nothing changed since the previous
   run (no new fix/compute/dump, no timestep change...). A trajectory in many ``pre no`` chunks is
@@ -166,6 +171,9 @@ def _load(path: str) -> ctypes.CDLL:
 
 
 _DOUBLE = ctypes.sizeof(ctypes.c_double)
+#: Members of LIGGGHTS 3.8's ``class LAMMPS`` (lammps.h), counted in pointers: 14 class pointers,
+#: then ``MPI_Comm world`` (a pointer in Open MPI), ``FILE *infile``, ``FILE *screen``.
+_WORLD_MEMBER, _SCREEN_MEMBER = 14, 16
 
 
 class AtomViews(NamedTuple):
@@ -237,6 +245,26 @@ class Liggghts:
         if not handle.value:
             raise LiggghtsError("lammps_open returned no instance")
         self._handle = handle
+        if comm is not None and comm.rank > 0:
+            from mpi4py import MPI
+
+            self._open_rank_screen(
+                MPI._handleof(comm), self.log.with_name(f"{self.log.stem}.rank{comm.rank}{self.log.suffix}")
+            )
+
+    def _open_rank_screen(self, comm_handle: int, path: Path) -> None:
+        """Give this rank (> 0) a screen file: LIGGGHTS left its ``screen`` NULL (see the module doc)."""
+        members = ctypes.cast(self._handle, ctypes.POINTER(ctypes.c_void_p))
+        if members[_WORLD_MEMBER] != comm_handle:
+            raise LiggghtsError("libliggghts' LAMMPS class does not have the layout of LIGGGHTS 3.8's lammps.h")
+        if members[_SCREEN_MEMBER]:
+            return
+        libc = ctypes.CDLL(None)
+        libc.fopen.argtypes, libc.fopen.restype = [ctypes.c_char_p, ctypes.c_char_p], ctypes.c_void_p
+        stream = libc.fopen(str(path).encode(), b"w")
+        if not stream:
+            raise LiggghtsError(f"cannot open the screen file {path}")
+        members[_SCREEN_MEMBER] = stream
 
     # ---------------------------------------------------------------- lifecycle
     def close(self) -> None:

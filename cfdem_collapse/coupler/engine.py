@@ -191,16 +191,17 @@ def latest_time(case: Path) -> tuple[float, Path | None]:
     return best
 
 
-def z_split(n_ranks: int, nz: int) -> str:
+def z_split(n_ranks: int, nz: int, field: str = "--np") -> str:
     """LIGGGHTS processor grid of the built-in coupler on n_ranks: the periodic width z in n_ranks slabs.
 
     Each slab keeps at least one CFD cell of width (n_ranks <= nz), so that a rank's subdomain is
-    wider than the neighbour cutoff of the grains (a cell is 2 d_p in the presets).
+    wider than the neighbour cutoff of the grains (a cell is 2 d_p in the presets). ``field`` names
+    where n_ranks came from, for the error.
     """
     if not 1 <= n_ranks <= nz:
         raise ValueError(
-            f"--np {n_ranks}: the built-in coupler splits LIGGGHTS along the periodic width z, which has "
-            f"nz = {nz} cells (domain.W / numerics.cell_size); use 1 <= --np <= {nz}"
+            f"{field} = {n_ranks}: the built-in coupler splits LIGGGHTS along the periodic width z, which has "
+            f"nz = {nz} cells (domain.W / numerics.cell_size); use 1 <= {field} <= {nz}"
         )
     return f"1 1 {n_ranks}"
 

@@ -231,37 +231,49 @@ def engine_commands(
     """The command sequence of a (resolved) engine for a case; dry_run does not require the solver."""
     if engine == "liggghts":
         return liggghts_commands(case, scene, n_procs or 1, resume)
+    if engine == "builtin":
+        return builtin_commands(case, scene, resume, n_procs)
     if n_procs not in (None, scene.numerics.n_procs):
         raise RunError(
             f"--np {n_procs}: a CFD-DEM case runs on its scene's numerics.n_procs = {scene.numerics.n_procs} "
             "(the mesh decomposition and the LIGGGHTS processor grid derive from it): render it with that count"
         )
-    if engine == "cfdem":
-        return cfdem_commands(case, scene, resume, require_solver=not dry_run)
-    return builtin_commands(case, scene, resume)
+    return cfdem_commands(case, scene, resume, require_solver=not dry_run)
 
 
-def builtin_commands(case: Path, scene: Scene, resume: bool) -> list[Command]:
-    """Packing, then the built-in coupler in a child process (a LIGGGHTS error ends that process only)."""
-    if scene.numerics.n_procs != 1:
-        raise RunError(
-            f"numerics.n_procs = {scene.numerics.n_procs}: the built-in coupler hosts one serial LIGGGHTS; "
-            "render the scene with n_procs = 1 (or run it with --engine cfdem)"
-        )
-    env = {}
+def builtin_commands(case: Path, scene: Scene, resume: bool, n_procs: int | None = None) -> list[Command]:
+    """Packing, then the built-in coupler in a child process (a LIGGGHTS error ends that process only).
+
+    ``n_procs`` (``--np``; default the scene's numerics.n_procs) MPI ranks run LIGGGHTS' domain
+    decomposition, split along the periodic width (engine.z_split; the fluid is not decomposed, so
+    the scene's CFD grid does not bind it): ``mpirun -np N python -m mpi4py -m cfdem_collapse.coupler``
+    (mpi4py's runner aborts every rank when one raises). The packing runs on the scene's count.
+    """
+    from cfdem_collapse.coupler.engine import z_split  # numba and foamlib: only when this engine runs
+
+    ctx = cfd_context(scene)
+    n = n_procs or scene.numerics.n_procs
+    try:
+        z_split(n, ctx["nz"], "--np" if n_procs else "numerics.n_procs")
+    except ValueError as error:
+        raise RunError(str(error)) from None
+    # A waiting rank yields its core (Open MPI busy-polls by default): on a machine shared with other
+    # work, a busy-polling rank that loses its core stalls every collective of the DEM's steps.
+    env = {} if n == 1 else {"OMPI_MCA_mpi_yield_when_idle": os.environ.get("OMPI_MCA_mpi_yield_when_idle", "1")}
     if resume:
         if not (case / CFDEM_RESTART).exists():
             raise RunError(f"{case}: nothing to resume ({CFDEM_RESTART} missing); run without --resume")
         env[RESUME_ENV] = "1"
+    module = ["-m", "cfdem_collapse.coupler"] if n == 1 else ["-m", "mpi4py", "-m", "cfdem_collapse.coupler"]
     coupled = Command(
         "coupler",
-        [sys.executable, "-m", "cfdem_collapse.coupler", str(case.resolve())],
+        [*_mpi_launcher(n), sys.executable, *module, str(case.resolve())],
         case,
-        cfd_context(scene)["end_time"],
+        ctx["end_time"],
         foam_progress,
         env,
     )
-    return [*_mesh(case), *_packing(case, scene, 1), coupled]
+    return [*_mesh(case), *_packing(case, scene, scene.numerics.n_procs), coupled]
 
 
 def _cfd_time_dirs(case: Path) -> list[Path]:

@@ -1,8 +1,9 @@
 """Verification of the built-in CFD-DEM coupler on the real LIGGGHTS library.
 
-Each test builds a small LIGGGHTS scene (hosted in-process), a FluidSolver on
-a box mesh, and couples them with `Coupler`, the same object the collapse
-runs use. References are integrated or computed here.
+Each test builds a small LIGGGHTS scene (hosted in-process, or on 2 MPI ranks
+through mpirun: tests/coupler/coupled_scenes.py), a FluidSolver on a box mesh,
+and couples them with `Coupler`, the same object the collapse runs use.
+References are integrated or computed here.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from cfdem_collapse.coupler.dem_library import Liggghts
 from cfdem_collapse.coupler.engine import Coupler
 from cfdem_collapse.coupler.fluid import Boundaries, FluidSolver
 from cfdem_collapse.coupler.models import BoxMesh
+from tests.coupler.coupled_scenes import on_ranks, settle
 from tests.liggghts_snippets import granular_box, hertz
 
 #: These tests host libliggghts in the test process. It links Debian's VTK 9.1, whose symbols clash
@@ -29,58 +31,6 @@ from tests.liggghts_snippets import granular_box, hertz
 pytestmark = pytest.mark.liggghts_library
 
 G = 9.81
-
-
-def sphere_script(
-    box: tuple[float, float, float],
-    position: tuple[float, float, float],
-    d: float,
-    rho_p: float,
-    dt: float,
-    interval: int,
-) -> str:
-    """One free sphere with the coupling fixes, as a coupled in.liggghts_run would define them."""
-    return (
-        granular_box(box, neighbor=d)
-        + "soft_particles yes\n"
-        + hertz(dt, 5e6, 0.45, 0.3)
-        + f"""create_atoms 1 single {position[0]} {position[1]} {position[2]} units box
-set atom 1 diameter {d} density {rho_p}
-fix grav all gravity {G} vector 0 -1 0
-fix integr all nve/sphere
-fix cfd all couple/cfd couple_every {interval} mpi
-fix cfd2 all couple/cfd/force/implicit
-run 0
-"""
-    )
-
-
-def settle(
-    tmp_path: Path,
-    d: float,
-    rho_p: float,
-    rho_f: float,
-    nu: float,
-    t_end: float,
-    dt_dem: float = 1e-5,
-    interval: int = 100,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Times and vertical velocities of one sphere settling from rest in a quiescent box (coupled)."""
-    mesh = BoxMesh(4, 20, 4, 2.5e-3)  # settlingTestMPI's mesh: 10 x 50 x 10 mm, 2.5 mm cells
-    box = (mesh.nx * mesh.h, mesh.ny * mesh.h, mesh.nz * mesh.h)
-    script = tmp_path / "in.settle"
-    script.write_text(sphere_script(box, (box[0] / 2, 0.045, box[2] / 2), d, rho_p, dt_dem, interval))
-    fluid = FluidSolver((mesh.nx, mesh.ny, mesh.nz), mesh.h, nu, rho_f, dt_dem * interval, Boundaries.scene_box())
-    coupler = Coupler(fluid, mesh, rho_f, nu, alpha_min=0.3)
-    times, vy = [0.0], [0.0]
-    with Liggghts(cwd=tmp_path, log=tmp_path / "screen.log") as dem:
-        dem.file(script)
-        dem.run(0)
-        for k in range(round(t_end / (dt_dem * interval))):
-            coupler.advance(dem, interval)
-            times.append((k + 1) * dt_dem * interval)
-            vy.append(dem.velocities()[0, 1])
-    return np.array(times), np.array(vy)
 
 
 def difelice_ode(d: float, rho_p: float, rho_f: float, nu: float, t: np.ndarray) -> np.ndarray:
@@ -95,10 +45,12 @@ def difelice_ode(d: float, rho_p: float, rho_f: float, nu: float, t: np.ndarray)
     return solve_ivp(rhs, (0, t[-1]), [0.0], t_eval=t, rtol=1e-10, atol=1e-12).y[0]
 
 
-def test_settling_sphere_reaches_difelice_terminal_velocity(tmp_path: Path) -> None:
-    """CFDEM settlingTestMPI: d = 0.1 mm, rho_p = 3000, rho_f = 10, nu = 1e-5 -> 0.1286 m/s (facts 7.1)."""
+@pytest.mark.parametrize("n_ranks", [1, 2])
+def test_settling_sphere_reaches_difelice_terminal_velocity(tmp_path: Path, n_ranks: int) -> None:
+    """CFDEM settlingTestMPI: d = 0.1 mm, rho_p = 3000, rho_f = 10, nu = 1e-5 -> 0.1286 m/s (DiFeliceDrag.C)."""
     d, rho_p, rho_f, nu = 1e-4, 3000.0, 10.0, 1e-5
-    t, vy = settle(tmp_path, d, rho_p, rho_f, nu, t_end=0.15)
+    run = on_ranks(n_ranks, "settle", tmp_path, d=d, rho_p=rho_p, rho_f=rho_f, nu=nu, t_end=0.15)
+    t, vy = run["t"], run["vy"]
     reference = difelice_ode(d, rho_p, rho_f, nu, t)
     assert reference[-1] == pytest.approx(-0.1286, abs=5e-4)
     assert vy[-1] == pytest.approx(reference[-1], rel=0.02)
@@ -111,7 +63,7 @@ def test_creeping_sphere_reaches_stokes_velocity(tmp_path: Path) -> None:
     """Re_p ~ 1e-3: the terminal velocity is Stokes' divided by 0.96, Di Felice's Re -> 0 limit (facts 3)."""
     d, rho_p, rho_f, nu = 1e-4, 3000.0, 1000.0, 1e-4  # mu = 0.1 Pa s
     stokes = (rho_p - rho_f) * G * d**2 / (18 * nu * rho_f)
-    t, vy = settle(tmp_path, d, rho_p, rho_f, nu, t_end=0.002, dt_dem=1e-6, interval=10)
+    vy = settle(tmp_path, d, rho_p, rho_f, nu, t_end=0.002, dt_dem=1e-6, interval=10)["vy"]
     assert stokes * d / nu < 1e-3
     assert -vy[-1] == pytest.approx(stokes / 0.96, rel=0.02)
 
@@ -132,49 +84,28 @@ def settled_bed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]
     return case, scene
 
 
-def test_settled_bed_stays_at_rest(settled_bed: tuple[Path, object]) -> None:
+@pytest.mark.parametrize("n_ranks", [1, 2])
+def test_settled_bed_stays_at_rest(settled_bed: tuple[Path, object], n_ranks: int) -> None:
     """A packed column held by its gate in quiescent water: no spurious currents, buoyant weight on the supports.
 
     The grains are held where the dry packing left them (integration off), so
     any fluid motion is numerical. (Free grains do move a little: switching on
     buoyancy unloads the contacts; that elastic transient, ~1e-3 m/s, decays
-    over ~0.1 s and is physics, not a spurious current.)
+    over ~0.1 s and is physics, not a spurious current.) On 2 ranks LIGGGHTS
+    splits the column along its periodic width: each rank holds grains.
     """
     from cfdem_collapse.case.cfd import cfd_context
 
     case, scene = settled_bed
     ctx = cfd_context(scene)
-    mesh = BoxMesh(ctx["nx"], ctx["ny"], ctx["nz"], ctx["cell_size"])
-    driver = case / "CFD" / "in.gated"
-    driver.write_text(
-        "include ../DEM/in.liggghts_run\n"
-        f"fix gate flowing wall/gran model hertz tangential history primitive type 1 xplane {scene.l_i}\n"
-        "unfix integr\n"
-    )
-    fluid = FluidSolver(
-        (mesh.nx, mesh.ny, mesh.nz), mesh.h, ctx["nu"], ctx["rho_f"], ctx["dt"], Boundaries.scene_box(), ddt_alpha=False
-    )
-    coupler = Coupler(fluid, mesh, ctx["rho_f"], ctx["nu"], ctx["alpha_min"])
-    with Liggghts(cwd=case / "CFD", log=case / "screen.log") as dem:
-        dem.file(driver)
-        dem.run(0)
-        for _ in range(100):
-            state = coupler.advance(dem, ctx["coupling_interval"])
-        grains = dem.types() == 1
-        v = dem.velocities()[grains]
-        r = dem.radii()[grains]
-        force, k, uf = dem.fix_array("dragforce")[grains], dem.fix_vector("Ksl")[grains], dem.fix_array("uf")[grains]
-    volume = 4 / 3 * np.pi * r**3
-    buoyant_weight = np.sum((scene.particles.rho_p - ctx["rho_f"]) * volume * G)
-    fluid_force_y = np.sum(force[:, 1] + k * (uf[:, 1] - v[:, 1]))
-    archimedes = np.sum(ctx["rho_f"] * volume * G)
-    assert np.abs(fluid.u).max() < 1e-9  # m/s; the grains' settling velocity is ~0.1 m/s
-    assert np.abs(v).max() == 0.0
-    assert coupler.last_report.continuity_error < 1e-12
+    bed = on_ranks(n_ranks, "gated_bed", case)
+    assert bed["n_local_min"] > 0.3 * bed["n_grains"] / n_ranks
+    assert bed["u_max"] < 1e-9  # m/s; the grains' settling velocity is ~0.1 m/s
+    assert bed["v_max"] == 0.0
+    assert bed["continuity"] < 1e-12
     # The fluid carries exactly the grains' buoyancy, so the supports carry their buoyant weight.
-    assert abs(fluid_force_y - archimedes) < 1e-3 * buoyant_weight
-    eps = state.eps
-    assert eps.min() >= ctx["alpha_min"] and eps.max() <= 1.0
+    assert abs(bed["fluid_force_y"] - bed["archimedes"]) < 1e-3 * bed["buoyant_weight"]
+    assert bed["eps_min"] >= ctx["alpha_min"] and bed["eps_max"] <= 1.0
 
 
 # --- packed and fluidised beds (after CFDEM's ErgunTestMPI, facts 7.2) -----------------------------------
