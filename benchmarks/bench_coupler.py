@@ -1,19 +1,34 @@
-"""Cost of the built-in CFD-DEM coupler: against DEM alone, and against the number of grains.
+"""Cost of the built-in CFD-DEM coupler: against DEM alone, per part, against N_grains, and on 2 MPI ranks.
 
-For each resolution h_i / d_p of the IM preset, one packing is built, then the
-same grains are released twice for the same number of DEM steps:
-  - coupled: `collapse run --engine builtin` (fluid + coupling + hosted LIGGGHTS);
+For each resolution h_i / d_p of the IM preset, one packing is built, then the same grains are
+released for the same number of DEM steps:
+  - coupled: `collapse run --engine builtin` (fluid + exchange + hosted LIGGGHTS), one rank;
   - DEM only: the same scene without its fluid, `collapse run` (Debian's liggghts binary).
-Loop times are read from the logs (the coupler's own 'wall' clock; LIGGGHTS'
-'Loop time'), so start-up costs are excluded from both. Reports the ratio
-coupled / DEM (target <= 2) and the exponent b of coupled cost ~ N_grains^b
-(target <= 1.1).
+Loop times are read from the logs (the coupler's closing 'coupling split' line; LIGGGHTS' 'Loop
+time'), so start-up costs are excluded from both. The coupler's line splits each coupling step into
+DEM (LIGGGHTS' run of couplingInterval steps), exchange (voidfraction, drag, cell sums; 'reduce' is
+its MPI part), fluid fields (u, grad p, div tau at the cells), fluid (FluidSolver.step: momentum,
+pressure, correctors), output, and the Python overhead (the rest of the loop).
 
-    OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_coupler.py [cfd_steps] [resolutions...]
+At the largest resolution (default h_i = 30 d_p, the paper's) the coupled run is repeated on 2 MPI
+ranks (`--np 2`) with the fluid replicated on both ranks and on rank 0 alone, and the DEM-only run
+too, for the speed-up. Targets (issue 7): coupled / DEM <= 1.5 at one rank, cost ~ N_grains^b with
+b <= 1.0, speed-up at np = 2 >= 1.7. The packings are shortened (the pour's settling stage cut to
+SETTLE_STEPS; a full h_i = 30 packing is ~0.6 M steps of 11 k grains) and the fill trimmed at h_i as
+usual, so the column is looser than a production packing; the grain count is the one released.
+
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_coupler.py [cfd_steps] [resolutions...] [--serial]
+
+(--serial: no 2-rank runs, e.g. for a baseline of an older version put first on PYTHONPATH.)
+
+The largest resolution runs min(cfd_steps, LARGE_STEPS) CFD steps. The machine's core count and
+load average are printed: ratios measured on a machine shared with other work are noisy, and MPI
+speed-ups need the cores to themselves.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -25,59 +40,122 @@ import numpy as np
 
 from cfdem_collapse.case.cfd import cfd_context
 from cfdem_collapse.case.render import render_case
+from cfdem_collapse.coupler.engine import FLUID_PLACEMENT_ENV, SPLIT_PREFIX
 from cfdem_collapse.scene import presets
 
 COLLAPSE = str(Path(sys.executable).with_name("collapse"))
+SETTLE_STEPS = 60000  # the pour's settling stage, shortened (DEM steps)
+RELAX_STEPS = 5000
+LARGE_STEPS = 60  # CFD steps at the largest resolution
+PARTS = ("dem", "exchange", "reduce", "fluid_fields", "fluid", "output", "overhead")
 
 
-def collapse_run(case: Path, *extra: str) -> None:
-    result = subprocess.run([COLLAPSE, "run", str(case), *extra], capture_output=True, text=True)
+def collapse_run(case: Path, *extra: str, env: dict[str, str] | None = None) -> None:
+    result = subprocess.run(
+        [COLLAPSE, "run", str(case), "--force", *extra],
+        capture_output=True,
+        text=True,
+        env={**os.environ, **(env or {})},
+    )
     if result.returncode != 0:
         raise SystemExit(result.stderr)
 
 
-def measure(resolution: int, cfd_steps: int, root: Path) -> dict[str, float]:
+def split_of(case: Path, cfd_steps: int) -> dict[str, float]:
+    """ms per coupling step of each part, from the coupler's closing line (a coupler without it: the
+    total from its last 'wall' clock, for a baseline of an older version on PYTHONPATH)."""
+    log = (case / "logs/coupler.log").read_text()
+    line = next((x for x in log.splitlines() if x.startswith(SPLIT_PREFIX)), None)
+    if line is None:
+        return {"total": 1e3 * float(re.findall(r"wall (\S+) s", log)[-1]) / cfd_steps}
+    parts = {k: float(v) for k, v in re.findall(r"(\w+)=([-0-9.eE+]+)", line) if k in PARTS}
+    parts["total"] = sum(v for k, v in parts.items() if k != "reduce")
+    return parts
+
+
+def dem_ms(case: Path, cfd_steps: int) -> float:
+    """DEM-only loop time per coupling interval (ms), from LIGGGHTS' 'Loop time'."""
+    loop = float(re.findall(r"Loop time of (\S+)", (case / "logs/release.log").read_text())[-1])
+    return 1e3 * loop / cfd_steps
+
+
+def cases(resolution: int, cfd_steps: int, root: Path) -> tuple[Path, Path, int, int]:
+    """Coupled and dry case folders sharing one (shortened) packing; grains and cells."""
     scene = presets.preset("inertial", "M", resolution)
     ctx = cfd_context(scene)
     scene = scene.replace(numerics={"end_time": cfd_steps * ctx["dt"], "n_frames": 2})
     coupled, dry = root / f"IM-r{resolution}", root / f"IM-r{resolution}-dry"
     render_case(scene, coupled)
     render_case(scene.replace(name=f"{scene.name}-dry", fluid=None), dry)
+    shortened = ["-var", "n_settle", str(SETTLE_STEPS), "-var", "n_relax", str(RELAX_STEPS)]
     packing = subprocess.run(
-        ["liggghts", "-in", "in.liggghts_init"], cwd=coupled / "DEM", check=True, capture_output=True, text=True
+        ["liggghts", "-in", "in.liggghts_init", *shortened],
+        cwd=coupled / "DEM",
+        check=True,
+        capture_output=True,
+        text=True,
     ).stdout
     (dry / "DEM/post").mkdir(parents=True)
     shutil.copy(coupled / "DEM/post/packing.restart", dry / "DEM/post/packing.restart")
+    grains = int(re.search(r"TRIMMED n_column=(\d+)", packing).group(1))
+    return coupled, dry, grains, ctx["n_cells"]
+
+
+def measure(resolution: int, cfd_steps: int, root: Path, parallel: bool) -> dict:
+    coupled, dry, grains, cells = cases(resolution, cfd_steps, root)
+    row: dict = {"resolution": resolution, "grains": grains, "cells": cells, "steps": cfd_steps}
     collapse_run(coupled, "--engine", "builtin")
     collapse_run(dry)
-    coupled_s = float(re.findall(r"wall (\S+) s", (coupled / "logs/coupler.log").read_text())[-1])
-    dem_s = float(re.findall(r"Loop time of (\S+)", (dry / "logs/release.log").read_text())[-1])
-    grains = int(re.search(r"TRIMMED n_column=(\d+)", packing).group(1))
-    return {
-        "resolution": resolution,
-        "grains": grains,
-        "cells": ctx["n_cells"],
-        "coupled_s": coupled_s,
-        "dem_s": dem_s,
-        "ratio": coupled_s / dem_s,
-    }
+    row["split"], row["dem_only"] = split_of(coupled, cfd_steps), dem_ms(dry, cfd_steps)
+    if parallel:
+        for placement in ("replicated", "root"):
+            collapse_run(coupled, "--engine", "builtin", "--np", "2", env={FLUID_PLACEMENT_ENV: placement})
+            row[f"np2_{placement}"] = split_of(coupled, cfd_steps)
+        collapse_run(dry, "--np", "2")
+        row["dem_only_np2"] = dem_ms(dry, cfd_steps)
+    return row
 
 
 def main() -> None:
-    cfd_steps = int(sys.argv[1]) if len(sys.argv) > 1 else 2000
-    resolutions = [int(a) for a in sys.argv[2:]] or [6, 10, 14]
+    args = [a for a in sys.argv[1:] if a != "--serial"]
+    parallel = "--serial" not in sys.argv
+    cfd_steps = int(args[0]) if args else 300
+    resolutions = sorted(int(a) for a in args[1:]) or [6, 10, 14, 30]
+    load_before = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
-        rows = [measure(n, cfd_steps, Path(tmp)) for n in resolutions]
-    print(f"{cfd_steps} CFD steps = {10 * cfd_steps} DEM steps per run")
-    print(f"{'h_i/d_p':>8} {'grains':>7} {'cells':>6} {'coupled s':>10} {'DEM s':>8} {'ratio':>6}")
+        rows = [
+            measure(
+                n, cfd_steps if n < resolutions[-1] else min(cfd_steps, LARGE_STEPS), Path(tmp), n == resolutions[-1]
+            )
+            for n in resolutions
+        ]
+    print(f"{os.cpu_count()} cores; load average {load_before[0]:.1f} before, {os.getloadavg()[0]:.1f} after")
+    print(f"{cfd_steps} CFD steps per run (h_i = {resolutions[-1]} d_p: {rows[-1]['steps']}), 10 DEM steps each")
+    print("one rank, ms per coupling step:")
+    head = " ".join(f"{p:>9}" for p in PARTS)
+    print(f"{'h_i/d_p':>7} {'grains':>6} {'cells':>6} {'DEM-only':>9} {'coupled':>9} {'ratio':>6} | {head}")
     for r in rows:
+        s = r["split"]
+        parts = " ".join(f"{s.get(p, 0.0):9.3f}" for p in PARTS)
+        ratio = s["total"] / r["dem_only"]
         print(
-            f"{r['resolution']:8d} {r['grains']:7d} {r['cells']:6d} {r['coupled_s']:10.2f} {r['dem_s']:8.2f} "
-            f"{r['ratio']:6.2f}"
+            f"{r['resolution']:7d} {r['grains']:6d} {r['cells']:6d} {r['dem_only']:9.3f} {s['total']:9.3f} "
+            f"{ratio:6.2f} | {parts}"
         )
     grains = np.array([r["grains"] for r in rows], float)
-    slope = np.polyfit(np.log(grains), np.log([r["coupled_s"] for r in rows]), 1)[0]
-    print(f"coupled cost ~ N_grains^{slope:.2f}")
+    slope = np.polyfit(np.log(grains), np.log([r["split"]["total"] for r in rows]), 1)[0]
+    print(f"coupled cost ~ N_grains^{slope:.2f} (h_i = {resolutions[0]}..{resolutions[-1]} d_p)")
+    big = rows[-1]
+    if not parallel:
+        return
+    print(f"h_i = {big['resolution']} d_p on 2 MPI ranks, ms per coupling step (speed-up against one rank):")
+    for placement in ("replicated", "root"):
+        s = big[f"np2_{placement}"]
+        parts = " ".join(f"{p}={s.get(p, 0.0):.3f}" for p in PARTS)
+        print(
+            f"  coupled, fluid {placement:10s}: {s['total']:9.3f} ({big['split']['total'] / s['total']:.2f}x) | {parts}"
+        )
+    print(f"  DEM only                 : {big['dem_only_np2']:9.3f} ({big['dem_only'] / big['dem_only_np2']:.2f}x)")
 
 
 if __name__ == "__main__":

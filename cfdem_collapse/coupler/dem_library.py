@@ -254,7 +254,7 @@ class Liggghts:
 
     def _open_rank_screen(self, comm_handle: int, path: Path) -> None:
         """Give this rank (> 0) a screen file: LIGGGHTS left its ``screen`` NULL (see the module doc)."""
-        members = ctypes.cast(self._handle, ctypes.POINTER(ctypes.c_void_p))
+        members = ctypes.cast(self._h(), ctypes.POINTER(ctypes.c_void_p))
         if members[_WORLD_MEMBER] != comm_handle:
             raise LiggghtsError("libliggghts' LAMMPS class does not have the layout of LIGGGHTS 3.8's lammps.h")
         if members[_SCREEN_MEMBER]:

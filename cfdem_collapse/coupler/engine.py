@@ -142,7 +142,7 @@ class Coupler:
         if self.fluid is not None:
             for out, value in zip(self.fields, (self.fluid.u, self.fluid.grad_p(), self.fluid.div_tau()), strict=True):
                 out[...] = flat(value)
-        if self.broadcast:
+        if self.broadcast and self.comm is not None:
             self.comm.Bcast(self.fields, root=0)
         self.times.fluid_fields += time.perf_counter() - start
 

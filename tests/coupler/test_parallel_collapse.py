@@ -1,0 +1,62 @@
+"""A short immersed collapse on the built-in coupler, on 1 and on 2 MPI ranks (`collapse run --np`).
+
+Same packing, same scene: the 2-rank run must keep every grain and follow the 1-rank run. Not
+bitwise: on 2 ranks LIGGGHTS sums each grain's contact forces in another order (its neighbour
+lists and ghosts follow the decomposition) and the cell sums of the exchange are added rank by
+rank, so the two runs differ by round-off from the first step, which the contacts amplify; over one
+inertial time t_I (250 CFD steps) they agree to ~1e-5 in kinetic energy and to the dump precision in x_f, y_t.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cfdem_collapse.case.cfd import cfd_context
+from cfdem_collapse.case.render import render_case
+from cfdem_collapse.scene import presets
+
+COLLAPSE = str(Path(sys.executable).with_name("collapse"))
+CFD_STEPS = 250
+
+
+def collapse(*args: str) -> None:
+    result = subprocess.run([COLLAPSE, *args], capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, (result.stdout + result.stderr)[-3000:]
+
+
+def test_collapse_on_two_ranks_keeps_every_grain_and_follows_one_rank(tmp_path: Path) -> None:
+    scene = presets.preset("inertial", "M", 6).replace(particles={"youngs_modulus": 2.5e6})  # soft: fewer steps
+    ctx = cfd_context(scene)
+    scene = scene.replace(numerics={"end_time": CFD_STEPS * ctx["dt"], "n_frames": 5})
+    cases = {n: tmp_path / f"np{n}" for n in (1, 2)}
+    for case in cases.values():
+        render_case(scene, case)
+    packing = subprocess.run(
+        ["liggghts", "-in", "in.liggghts_init"], cwd=cases[1] / "DEM", capture_output=True, text=True, timeout=600
+    )
+    assert packing.returncode == 0, packing.stdout[-2000:]
+    (cases[2] / "DEM/post").mkdir(parents=True, exist_ok=True)
+    shutil.copy(cases[1] / "DEM/post/packing.restart", cases[2] / "DEM/post/packing.restart")
+    series = {}
+    for n, case in cases.items():
+        collapse("run", str(case), "--engine", "builtin", "--np", str(n))
+        collapse("analyze", str(case))
+        series[n] = pd.read_csv(case / "post/series.csv")
+    one, two = series[1], series[2]
+    assert "ranks=2" in (cases[2] / "logs/coupler.log").read_text()
+    assert len(one) == len(two) == 6
+    assert two["n_p"].nunique() == 1 and two["n_p"].iloc[0] == one["n_p"].iloc[0]  # every grain kept
+    # the column has started to move: the front advanced, the kinetic energy is well above round-off
+    d_p = scene.d_p
+    assert one["x_f"].iloc[-1] - one["x_f"].iloc[0] > 0.5 * d_p and one["Ekx_p"].iloc[-1] > 1e-3 * one["E0"].iloc[-1]
+    assert np.abs(two["x_f"] - one["x_f"]).max() < 0.1 * d_p
+    assert np.abs(two["y_t"] - one["y_t"]).max() < 0.1 * d_p
+    energy_1, energy_2 = (s[["Ekx_p", "Eky_p"]].sum(axis=1) for s in (one, two))
+    assert energy_2.to_numpy() == pytest.approx(energy_1.to_numpy(), rel=0.01, abs=1e-4 * one["E0"].iloc[-1])
