@@ -17,7 +17,8 @@ couplingProperties (CFD/constant/couplingProperties.j2):
 
 The kernels read LIGGGHTS' own per-atom arrays (`dem_library.AtomViews`, no copies) and write
 ``Ksl``, ``uf``, ``dragforce`` in place. The sums are those of `models.divided` + `models.voidfraction`
-+ `models.cell_sum` / `models.cell_average` (particle by particle, marker points in order). It takes
++ `models.cell_sum` / `models.cell_average` (particle by particle; a particle's marker points that
+share a cell are added as one term, count x weight, so the round-off differs from the per-point sum). It takes
 two compiled passes: the drag needs the voidfraction of the particle's cell, which needs every
 particle's deposit first (and, on several MPI ranks, the sum over ranks in between: each rank
 deposits its own atoms, `comm.Allreduce` adds the cell arrays). The buffers are allocated once
@@ -42,16 +43,37 @@ GROWTH = 1.25
 
 
 @numba.njit(cache=True)
+def distinct_cells(cells, i, uniq, count):
+    """The k distinct cells of particle i's marker points into uniq[:k], how many points each in count[:k].
+
+    A grain's 29 points fall into a few cells (1 to 8 when it is smaller than a cell), so the
+    deposits add once per distinct cell instead of once per point."""
+    k = 0
+    for j in range(cells.shape[1]):
+        c = cells[i, j]
+        q = 0
+        while q < k and uniq[q] != c:
+            q += 1
+        if q == k:
+            uniq[k] = c
+            count[k] = 0
+            k += 1
+        count[q] += 1
+    return k
+
+
+@numba.njit(cache=True)
 def deposit_solid(cells, radius, weight, solid):
     """solid_c = sum_i w_ic V_i over the particles whose centre is in the mesh (cells[i, 0] >= 0)."""
     solid[:] = 0.0
-    n, m = cells.shape
-    for i in range(n):
+    uniq = np.empty(cells.shape[1], np.int64)
+    count = np.empty(cells.shape[1], np.int64)
+    for i in range(cells.shape[0]):
         if cells[i, 0] < 0:
             continue
         vw = 4.0 / 3.0 * math.pi * radius[i] ** 3 * weight
-        for j in range(m):
-            solid[cells[i, j]] += vw
+        for q in range(distinct_cells(cells, i, uniq, count)):
+            solid[uniq[q]] += count[q] * vw
 
 
 @numba.njit(cache=True)
@@ -68,8 +90,9 @@ def drag_and_deposit(
     """Per particle: K_i, uf, dragforce written in place; per cell: sum w K_i and sum w K_i v_i."""
     ksum[:] = 0.0
     kv[:] = 0.0
-    n, m = cells.shape
-    for i in range(n):
+    uniq = np.empty(cells.shape[1], np.int64)
+    count = np.empty(cells.shape[1], np.int64)
+    for i in range(cells.shape[0]):
         c = centre[i]
         if c < 0:
             ksl[i] = 0.0
@@ -89,12 +112,12 @@ def drag_and_deposit(
             uf[i, a] = u_cell[c, a]
             force[i, a] = volume * (-rho_f * grad_p[c, a] + div_tau[c, a])  # gradPForce + viscForce
         force[i, 1] += rho_f * volume * G  # Archimedes: -rho_f V g with g = (0, -G, 0)
-        w = weight * k
-        for j in range(m):
-            cj = cells[i, j]
-            ksum[cj] += w
+        for q in range(distinct_cells(cells, i, uniq, count)):
+            w = count[q] * weight * k
+            cq = uniq[q]
+            ksum[cq] += w
             for a in range(3):
-                kv[cj, a] += w * v[i, a]
+                kv[cq, a] += w * v[i, a]
 
 
 @numba.njit(cache=True)
@@ -128,6 +151,10 @@ class Exchange:
         self._cells = np.empty((0, len(DIVIDED_POINTS)), np.int64)
         self._centre = np.empty(0, np.int64)
         self.reduce_time = 0.0  #: wall time spent in the MPI sums, s (cumulative)
+        # load (or compile) the kernels now, not in the first coupling step: an exchange of no atoms
+        zero, none = np.zeros((mesh.n_cells, 3)), np.empty((0, 3))
+        self.compute(AtomViews(none, none, np.empty(0), none, np.empty(0), none), zero, zero, zero)
+        self.reduce_time = 0.0
 
     @property
     def eps(self) -> np.ndarray:

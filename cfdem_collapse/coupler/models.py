@@ -82,12 +82,13 @@ def divided_marker_cells(x, radius, pts, nx, ny, nz, h, cells, centre):
     """cells[i, j] = flat cell of marker point j of particle i (points outside lumped into the
     centre cell; a particle whose centre is outside has all -1); centre[i] = its centre cell."""
     n, m = cells.shape
+    inv_h = 1.0 / h
     for i in range(n):
         r = radius[i]
         for j in range(m):
-            ix = np.int64(math.floor((x[i, 0] + r * pts[j, 0]) / h))
-            iy = np.int64(math.floor((x[i, 1] + r * pts[j, 1]) / h))
-            iz = np.int64(math.floor((x[i, 2] + r * pts[j, 2]) / h))
+            ix = np.int64(math.floor((x[i, 0] + r * pts[j, 0]) * inv_h))
+            iy = np.int64(math.floor((x[i, 1] + r * pts[j, 1]) * inv_h))
+            iz = np.int64(math.floor((x[i, 2] + r * pts[j, 2]) * inv_h))
             if iz < 0 or iz >= nz:
                 iz = iz % nz  # periodic z (Python/np.mod semantics: 0 <= iz < nz)
             if ix >= 0 and ix < nx and iy >= 0 and iy < ny:
