@@ -46,7 +46,7 @@ from cfdem_collapse.scene import presets
 COLLAPSE = str(Path(sys.executable).with_name("collapse"))
 SETTLE_STEPS = 60000  # the pour's settling stage, shortened (DEM steps)
 RELAX_STEPS = 5000
-LARGE_STEPS = 60  # CFD steps at the largest resolution
+LARGE_STEPS = 100  # CFD steps at the largest resolution
 PARTS = ("dem", "exchange", "reduce", "fluid_fields", "fluid", "output", "overhead")
 
 
