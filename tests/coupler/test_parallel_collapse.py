@@ -60,3 +60,22 @@ def test_collapse_on_two_ranks_keeps_every_grain_and_follows_one_rank(tmp_path: 
     assert np.abs(two["y_t"] - one["y_t"]).max() < 0.1 * d_p
     energy_1, energy_2 = (s[["Ekx_p", "Eky_p"]].sum(axis=1) for s in (one, two))
     assert energy_2.to_numpy() == pytest.approx(energy_1.to_numpy(), rel=0.01, abs=1e-4 * one["E0"].iloc[-1])
+
+
+def test_builtin_np_launches_mpirun_and_refuses_more_ranks_than_z_cells(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from cfdem_collapse.cli import app
+
+    case = tmp_path / "IM"
+    scene = presets.preset("inertial", "M", 6)
+    render_case(scene, case)
+    nz = cfd_context(scene)["nz"]
+    result = CliRunner().invoke(app, ["run", str(case), "--engine", "builtin", "--np", "2", "--dry-run"])
+    assert result.exit_code == 0, result.output
+    coupler = result.output.splitlines()[-1]
+    assert "mpirun -np 2" in coupler and "-m mpi4py -m cfdem_collapse.coupler" in coupler
+    assert "-in in.liggghts_init" in result.output and "mpirun -np 2 stdbuf" not in result.output  # packing: 1 rank
+    result = CliRunner().invoke(app, ["run", str(case), "--engine", "builtin", "--np", str(nz + 1), "--dry-run"])
+    assert result.exit_code != 0
+    assert f"--np = {nz + 1}" in result.output and f"nz = {nz} cells" in result.output
