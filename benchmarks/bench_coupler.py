@@ -21,7 +21,7 @@ usual, so the column is looser than a production packing; the grain count is the
 
 (--serial: no 2-rank runs, e.g. for a baseline of an older version put first on PYTHONPATH.)
 
-The largest resolution runs min(cfd_steps, LARGE_STEPS) CFD steps. The machine's core count and
+Resolutions >= LARGE run min(cfd_steps, LARGE_STEPS) CFD steps. The machine's core count and
 load average are printed: ratios measured on a machine shared with other work are noisy, and MPI
 speed-ups need the cores to themselves.
 """
@@ -46,7 +46,7 @@ from cfdem_collapse.scene import presets
 COLLAPSE = str(Path(sys.executable).with_name("collapse"))
 SETTLE_STEPS = 60000  # the pour's settling stage, shortened (DEM steps)
 RELAX_STEPS = 5000
-LARGE_STEPS = 100  # CFD steps at the largest resolution
+LARGE, LARGE_STEPS = 30, 100  # resolutions >= LARGE run at most LARGE_STEPS CFD steps
 PARTS = ("dem", "exchange", "reduce", "fluid_fields", "fluid", "output", "overhead")
 
 
@@ -125,12 +125,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         rows = [
             measure(
-                n, cfd_steps if n < resolutions[-1] else min(cfd_steps, LARGE_STEPS), Path(tmp), n == resolutions[-1]
+                n, cfd_steps if n < LARGE else min(cfd_steps, LARGE_STEPS), Path(tmp), parallel and n == resolutions[-1]
             )
             for n in resolutions
         ]
     print(f"{os.cpu_count()} cores; load average {load_before[0]:.1f} before, {os.getloadavg()[0]:.1f} after")
-    print(f"{cfd_steps} CFD steps per run (h_i = {resolutions[-1]} d_p: {rows[-1]['steps']}), 10 DEM steps each")
+    print(f"{cfd_steps} CFD steps per run (h_i >= {LARGE} d_p: {min(cfd_steps, LARGE_STEPS)}), 10 DEM steps each")
     print("one rank, ms per coupling step:")
     head = " ".join(f"{p:>9}" for p in PARTS)
     print(f"{'h_i/d_p':>7} {'grains':>6} {'cells':>6} {'DEM-only':>9} {'coupled':>9} {'ratio':>6} | {head}")
