@@ -23,7 +23,8 @@ usual, so the column is looser than a production packing; the grain count is the
 
 Resolutions >= LARGE run min(cfd_steps, LARGE_STEPS) CFD steps. The machine's core count and
 load average are printed: ratios measured on a machine shared with other work are noisy, and MPI
-speed-ups need the cores to themselves.
+speed-ups need the cores to themselves; the 2-rank speed-up is therefore also given on CPU time
+(one rank's loop CPU time over the larger of the two ranks'), what it would be on idle cores.
 """
 
 from __future__ import annotations
@@ -48,6 +49,8 @@ SETTLE_STEPS = 60000  # the pour's settling stage, shortened (DEM steps)
 RELAX_STEPS = 5000
 LARGE, LARGE_STEPS = 30, 100  # resolutions >= LARGE run at most LARGE_STEPS CFD steps
 PARTS = ("dem", "exchange", "reduce", "fluid_fields", "fluid", "output", "overhead")
+#: Not a part of the wall time: the loop's CPU time (the largest over the ranks).
+CPU = "cpu"
 
 
 def collapse_run(case: Path, *extra: str, env: dict[str, str] | None = None) -> None:
@@ -68,8 +71,8 @@ def split_of(case: Path, cfd_steps: int) -> dict[str, float]:
     line = next((x for x in log.splitlines() if x.startswith(SPLIT_PREFIX)), None)
     if line is None:
         return {"total": 1e3 * float(re.findall(r"wall (\S+) s", log)[-1]) / cfd_steps}
-    parts = {k: float(v) for k, v in re.findall(r"(\w+)=([-0-9.eE+]+)", line) if k in PARTS}
-    parts["total"] = sum(v for k, v in parts.items() if k != "reduce")
+    parts = {k: float(v) for k, v in re.findall(r"(\w+)=([-0-9.eE+]+)", line) if k in (*PARTS, CPU)}
+    parts["total"] = sum(v for k, v in parts.items() if k not in ("reduce", CPU))
     return parts
 
 
@@ -153,7 +156,8 @@ def main() -> None:
         s = big[f"np2_{placement}"]
         parts = " ".join(f"{p}={s.get(p, 0.0):.3f}" for p in PARTS)
         print(
-            f"  coupled, fluid {placement:10s}: {s['total']:9.3f} ({big['split']['total'] / s['total']:.2f}x) | {parts}"
+            f"  coupled, fluid {placement:10s}: {s['total']:9.3f} ({big['split']['total'] / s['total']:.2f}x; "
+            f"on CPU time {big['split'][CPU] / s[CPU]:.2f}x) | {parts}"
         )
     print(f"  DEM only                 : {big['dem_only_np2']:9.3f} ({big['dem_only'] / big['dem_only_np2']:.2f}x)")
 

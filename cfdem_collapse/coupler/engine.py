@@ -73,15 +73,21 @@ class StepTimes:
     fluid: float = 0.0  #: FluidSolver.step (momentum, pressure, correctors)
     output: float = 0.0  #: OpenFOAM fields and LIGGGHTS checkpoints
     total: float = 0.0  #: the whole loop; total - the parts above = Python overhead
+    #: CPU time of the loop (process time; on several ranks the largest): what the loop costs on
+    #: cores of its own, where wall time also counts the waits for a core shared with other work
+    cpu: float = 0.0
     steps: int = 0
 
     def split(self) -> str:
         """One line: milliseconds per coupling step of each part, and the overhead."""
         n = max(self.steps, 1)
-        parts = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("total", "steps")}
+        parts = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("total", "cpu", "steps")}
         overhead = self.total - sum(v for k, v in parts.items() if k != "reduce")
         text = " ".join(f"{k}={1e3 * v / n:.4g}" for k, v in parts.items())
-        return f"{SPLIT_PREFIX} (ms per step, {self.steps} steps): {text} overhead={1e3 * overhead / n:.4g}"
+        return (
+            f"{SPLIT_PREFIX} (ms per step, {self.steps} steps): {text} overhead={1e3 * overhead / n:.4g} "
+            f"cpu={1e3 * self.cpu / n:.4g}"
+        )
 
 
 @dataclass(frozen=True)
@@ -254,7 +260,7 @@ def run(case: Path) -> None:
     with Liggghts(cwd=case / "CFD", log=log, comm=comm if comm.size > 1 else None) as dem:
         dem.file("../DEM/in.liggghts_run", processors=processors)
         dem.run(0)
-        clock = time.perf_counter()
+        clock, cpu = time.perf_counter(), time.process_time()
         for k in range(start, n_steps):
             coupler.advance(dem, interval)
             t = (k + 1) * ctx["dt"]
@@ -272,6 +278,11 @@ def run(case: Path) -> None:
                 dem.command(f"write_restart {CHECKPOINT}")
                 times.output += time.perf_counter() - written
             times.total = time.perf_counter() - clock
+    times.cpu = time.process_time() - cpu
+    if comm.size > 1:
+        from mpi4py import MPI
+
+        times.cpu = comm.allreduce(times.cpu, op=MPI.MAX)
     if rank0:
         print(f"{times.split()} ranks={comm.size} fluid={placement if comm.size > 1 else 'serial'}", flush=True)
 
