@@ -1,7 +1,8 @@
 """Fluid-particle coupling models of cfdemSolverPiso, on the scene's structured box mesh.
 
-"Facts" below is ../shared/reference/cfdemcoupling-facts.md (what CFDEMcoupling
-3.8 computes, read from its source); J19 is the reference paper. Everything is
+Sources: CFDEMcoupling-PUBLIC 3.8's voidFractionModel (dividedVoidFraction.C,
+centreVoidFraction.C), averagingModel (dense.C) and forceModel (DiFeliceDrag.C)
+sources; J19 is the reference paper. Everything is
 vectorised over particles; cells are numbered as blockMesh numbers them, x
 fastest, then y, then z (flat = ix + nx (iy + ny iz)).
 """
@@ -15,7 +16,7 @@ import numba
 import numpy as np
 
 #: Sub-sphere radii of the `divided` model, as fractions of R: the centre plus two
-#: shells of 14 points at the centroid radii of three equal-volume parts (facts 4.1).
+#: shells of 14 points at the centroid radii of three equal-volume parts (dividedVoidFraction.C).
 _R1, _R2 = (1 / 29) ** (1 / 3), (15 / 29) ** (1 / 3)
 INNER_SHELL = 0.75 * (_R2**4 - _R1**4) / (_R2**3 - _R1**3)  # 0.6276
 OUTER_SHELL = 0.75 * (1 - _R2**4) / (1 - _R2**3)  # 0.9085
@@ -118,11 +119,11 @@ def divided_cells(x: np.ndarray, radius: np.ndarray, mesh: BoxMesh) -> tuple[np.
 
 
 def divided(x: np.ndarray, radius: np.ndarray, mesh: BoxMesh) -> ParticleCells:
-    """The `divided` voidfraction model (facts 4.1): 29 equal-volume marker points per sphere.
+    """The `divided` voidfraction model (dividedVoidFraction.C): 29 equal-volume marker points per sphere.
 
     Each marker point found in the mesh carries 1/29 of the volume to its
     cell; points outside are lumped into the centre cell. A particle whose
-    centre is outside the mesh carries nothing (facts 4.1, 4.3).
+    centre is outside the mesh carries nothing (dividedVoidFraction.C).
     """
     n = len(radius)
     cells, centre = divided_cells(x, radius, mesh)
@@ -133,7 +134,7 @@ def divided(x: np.ndarray, radius: np.ndarray, mesh: BoxMesh) -> ParticleCells:
 
 
 def centre(x: np.ndarray, radius: np.ndarray, mesh: BoxMesh) -> ParticleCells:
-    """The `centre` voidfraction model (facts 4.2): all of the volume in the centre cell."""
+    """The `centre` voidfraction model (centreVoidFraction.C): all of the volume in the centre cell."""
     cells = mesh.cell_of(x)
     keep = cells >= 0
     index = np.arange(len(radius))[keep]
@@ -141,7 +142,7 @@ def centre(x: np.ndarray, radius: np.ndarray, mesh: BoxMesh) -> ParticleCells:
 
 
 def voidfraction(cells: ParticleCells, radius: np.ndarray, mesh: BoxMesh, alpha_min: float) -> np.ndarray:
-    """Cell voidfraction eps = 1 - sum_i w_ic V_i / V_c, clipped at alphaMin (facts 4.1)."""
+    """Cell voidfraction eps = 1 - sum_i w_ic V_i / V_c, clipped at alphaMin (dividedVoidFraction.C)."""
     volume = 4.0 / 3.0 * math.pi * radius[cells.particle] ** 3 * cells.weight
     solid = np.bincount(cells.cell, weights=volume, minlength=mesh.n_cells) / mesh.cell_volume
     return np.maximum(1.0 - solid, alpha_min)
@@ -150,7 +151,7 @@ def voidfraction(cells: ParticleCells, radius: np.ndarray, mesh: BoxMesh, alpha_
 def cell_average(cells: ParticleCells, values: np.ndarray, weights: np.ndarray, mesh: BoxMesh) -> np.ndarray:
     """Per-cell average of per-particle vectors, weighted by w_ic * weights_i; 0 in empty cells.
 
-    With weights = 1 this is the `dense` averaging of Us (facts 4.4); with
+    With weights = 1 this is the `dense` averaging of Us (dense.C); with
     weights = K_i it is the drag-weighted particle velocity of the momentum source.
     """
     w = cells.weight * weights[cells.particle]

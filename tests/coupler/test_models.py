@@ -64,7 +64,7 @@ def test_difelice_limits() -> None:
     d, rho, nu = 1e-4, 10.0, 1e-5
     stokes = 3 * math.pi * rho * nu * d
     k0 = models.difelice_coefficient(np.array([d]), np.array([1.0]), np.zeros((1, 3)), rho, nu)
-    assert k0[0] == pytest.approx(0.96 * stokes, rel=1e-12)  # Re_p -> 0 (facts 3)
+    assert k0[0] == pytest.approx(0.96 * stokes, rel=1e-12)  # Re_p -> 0 (DiFeliceDrag.C)
     fast = np.array([[0, 1e3, 0]])
     k = models.difelice_coefficient(np.array([d]), np.array([1.0]), fast, rho, nu)[0]
     cd = k * 1e3 / (0.5 * rho * 1e6 * math.pi * d**2 / 4)
@@ -75,7 +75,7 @@ def test_difelice_limits() -> None:
 
 
 def test_difelice_terminal_velocity_of_settling_test() -> None:
-    """CFDEM's settlingTestMPI: d = 0.1 mm, rho_p = 3000, rho_f = 10, nu = 1e-5 -> 0.1286 m/s (facts 7.1)."""
+    """CFDEM's settlingTestMPI: d = 0.1 mm, rho_p = 3000, rho_f = 10, nu = 1e-5 -> 0.1286 m/s."""
     d, rho_p, rho_f, nu = 1e-4, 3000.0, 10.0, 1e-5
     volume = math.pi / 6 * d**3
     weight = (rho_p - rho_f) * volume * 9.81

@@ -60,7 +60,7 @@ def test_settling_sphere_reaches_difelice_terminal_velocity(tmp_path: Path, n_ra
 
 
 def test_creeping_sphere_reaches_stokes_velocity(tmp_path: Path) -> None:
-    """Re_p ~ 1e-3: the terminal velocity is Stokes' divided by 0.96, Di Felice's Re -> 0 limit (facts 3)."""
+    """Re_p ~ 1e-3: the terminal velocity is Stokes' divided by 0.96, Di Felice's Re -> 0 limit (DiFeliceDrag.C)."""
     d, rho_p, rho_f, nu = 1e-4, 3000.0, 1000.0, 1e-4  # mu = 0.1 Pa s
     stokes = (rho_p - rho_f) * G * d**2 / (18 * nu * rho_f)
     vy = settle(tmp_path, d, rho_p, rho_f, nu, t_end=0.002, dt_dem=1e-6, interval=10)["vy"]
@@ -108,7 +108,7 @@ def test_settled_bed_stays_at_rest(settled_bed: tuple[Path, object], n_ranks: in
     assert bed["eps_min"] >= ctx["alpha_min"] and bed["eps_max"] <= 1.0
 
 
-# --- packed and fluidised beds (after CFDEM's ErgunTestMPI, facts 7.2) -----------------------------------
+# --- packed and fluidised beds (after CFDEM's tutorial ErgunTestMPI) -----------------------------------
 BED_D, BED_RHO_P, BED_RHO_F, BED_NU = 1e-3, 2000.0, 10.0, 1.5e-4  # ErgunTestMPI's grains and fluid
 BED_MESH = BoxMesh(4, 16, 4, 2.5e-3)  # 10 x 40 x 10 mm, periodic in x and z
 BED_DT, BED_INTERVAL = 1e-5, 50
