@@ -20,9 +20,9 @@ domain decomposition on the N ranks (``lammps_open`` with the world communicator
 processor grid is replaced by a split of the periodic width z, ``1 1 N`` (the fluid is not decomposed
 here and LIGGGHTS 3.8 has no ``balance``: a z split gives every rank a slab of the whole column at all
 times, where the scene's x split for decomposePar would leave the column on one rank). Each rank
-deposits its own atoms; the cell sums are added over the ranks (Allreduce), so each rank computes
-the same fluid (``FLUID_PLACEMENT = "replicated"``) or rank 0 alone does and broadcasts u, grad p and
-div tau (``"root"``). Rank 0 writes the fluid fields and prints the progress.
+deposits its own atoms; the cell sums are added over the ranks (Allreduce), and rank 0 alone solves
+the fluid and broadcasts u, grad p and div tau (``CFDEM_COLLAPSE_FLUID=replicated``: every rank
+solves the same fluid instead). Rank 0 writes the fluid fields and prints the progress.
 
 At every write interval the fluid fields go to CFD/<t>/ in OpenFOAM format
 (U, p, voidfraction, Us, Ksl) and LIGGGHTS writes the checkpoint
@@ -55,9 +55,12 @@ RESUME_ENV = "CFDEM_COLLAPSE_RESUME"
 #: with thresholds 12, 20, 30 and never), so the solver's default of 12 only rebuilds in vain.
 AMG_REBUILD_ITERATIONS = 30
 CHECKPOINT = "../DEM/post/restart/liggghts.restartCFDEM"
-#: Where the fluid is solved on several ranks: "replicated" (every rank, no broadcast) or "root".
+#: Where the fluid is solved on several ranks (default first): "root" (rank 0, which broadcasts u,
+#: grad p, div tau; the other ranks wait, yielding their core) or "replicated" (every rank, the same
+#: fluid from the same summed cell arrays, no broadcast). Measured by benchmarks/bench_coupler.py at
+#: h_i = 30 d_p on 2 ranks: root 479 ms per coupling step, replicated 508 (2 shared cores).
 FLUID_PLACEMENT_ENV = "CFDEM_COLLAPSE_FLUID"
-FLUID_PLACEMENTS = ("replicated", "root")
+FLUID_PLACEMENTS = ("root", "replicated")
 #: The line the coupler prints at the end: wall time per coupling step of each part (benchmarks read it).
 SPLIT_PREFIX = "coupling split"
 

@@ -50,7 +50,7 @@ def test_collapse_on_two_ranks_keeps_every_grain_and_follows_one_rank(tmp_path: 
         collapse("analyze", str(case))
         series[n] = pd.read_csv(case / "post/series.csv")
     one, two = series[1], series[2]
-    assert "ranks=2" in (cases[2] / "logs/coupler.log").read_text()
+    assert "ranks=2 fluid=root" in (cases[2] / "logs/coupler.log").read_text()
     assert len(one) == len(two) == 6
     assert two["n_p"].nunique() == 1 and two["n_p"].iloc[0] == one["n_p"].iloc[0]  # every grain kept
     # the column has started to move: the front advanced, the kinetic energy is well above round-off
