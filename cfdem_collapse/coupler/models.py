@@ -1,7 +1,8 @@
 """Fluid-particle coupling models of cfdemSolverPiso, on the scene's structured box mesh.
 
-"Facts" below is ../shared/reference/cfdemcoupling-facts.md (what CFDEMcoupling
-3.8 computes, read from its source); J19 is the reference paper. Everything is
+Sources: CFDEMcoupling-PUBLIC 3.8's voidFractionModel (dividedVoidFraction.C,
+centreVoidFraction.C), averagingModel (dense.C) and forceModel (DiFeliceDrag.C)
+sources; J19 is the reference paper. Everything is
 vectorised over particles; cells are numbered as blockMesh numbers them, x
 fastest, then y, then z (flat = ix + nx (iy + ny iz)).
 """
@@ -15,7 +16,7 @@ import numba
 import numpy as np
 
 #: Sub-sphere radii of the `divided` model, as fractions of R: the centre plus two
-#: shells of 14 points at the centroid radii of three equal-volume parts (facts 4.1).
+#: shells of 14 points at the centroid radii of three equal-volume parts (dividedVoidFraction.C).
 _R1, _R2 = (1 / 29) ** (1 / 3), (15 / 29) ** (1 / 3)
 INNER_SHELL = 0.75 * (_R2**4 - _R1**4) / (_R2**3 - _R1**3)  # 0.6276
 OUTER_SHELL = 0.75 * (1 - _R2**4) / (1 - _R2**3)  # 0.9085
@@ -78,17 +79,17 @@ class ParticleCells:
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _divided_cells(x, radius, pts, nx, ny, nz, h, cells):
+def divided_marker_cells(x, radius, pts, nx, ny, nz, h, cells, centre):
     """cells[i, j] = flat cell of marker point j of particle i (points outside lumped into the
-    centre cell; a particle whose centre is outside has all -1). Returns the centre cells."""
+    centre cell; a particle whose centre is outside has all -1); centre[i] = its centre cell."""
     n, m = cells.shape
-    centre = np.empty(n, np.int64)
+    inv_h = 1.0 / h
     for i in range(n):
         r = radius[i]
         for j in range(m):
-            ix = np.int64(math.floor((x[i, 0] + r * pts[j, 0]) / h))
-            iy = np.int64(math.floor((x[i, 1] + r * pts[j, 1]) / h))
-            iz = np.int64(math.floor((x[i, 2] + r * pts[j, 2]) / h))
+            ix = np.int64(math.floor((x[i, 0] + r * pts[j, 0]) * inv_h))
+            iy = np.int64(math.floor((x[i, 1] + r * pts[j, 1]) * inv_h))
+            iz = np.int64(math.floor((x[i, 2] + r * pts[j, 2]) * inv_h))
             if iz < 0 or iz >= nz:
                 iz = iz % nz  # periodic z (Python/np.mod semantics: 0 <= iz < nz)
             if ix >= 0 and ix < nx and iy >= 0 and iy < ny:
@@ -104,48 +105,6 @@ def _divided_cells(x, radius, pts, nx, ny, nz, h, cells):
             elif c < 0:
                 c = centre[i]
             cells[i, j] = c
-    return centre
-
-
-@numba.njit(cache=True)
-def deposit_volume(cells, volume, weight, n_cells, cell_volume, alpha_min):
-    """eps = max(1 - sum_i w V_i / V_c, alpha_min), summed in the order of `voidfraction`."""
-    n, m = cells.shape
-    solid = np.zeros(n_cells)
-    for i in range(n):
-        if cells[i, 0] < 0:
-            continue
-        vw = volume[i] * weight
-        for j in range(m):
-            solid[cells[i, j]] += vw
-    eps = np.empty(n_cells)
-    for c in range(n_cells):
-        eps[c] = max(1.0 - solid[c] / cell_volume, alpha_min)
-    return eps
-
-
-@numba.njit(cache=True)
-def deposit_weighted(cells, weights, values, weight, n_cells):
-    """(sum_i w_ic weights_i, sum_i w_ic weights_i values_i / that sum) per cell, in the order of
-    `cell_sum` / `cell_average` (the average is 0 in empty cells)."""
-    n, m = cells.shape
-    nv = values.shape[1]
-    total = np.zeros(n_cells)
-    out = np.zeros((n_cells, nv))
-    for i in range(n):
-        if cells[i, 0] < 0:
-            continue
-        w = weight * weights[i]
-        for j in range(m):
-            c = cells[i, j]
-            total[c] += w
-            for k in range(nv):
-                out[c, k] += w * values[i, k]
-    for c in range(n_cells):
-        if total[c] > 0:
-            for k in range(nv):
-                out[c, k] /= total[c]
-    return total, out
 
 
 def divided_cells(x: np.ndarray, radius: np.ndarray, mesh: BoxMesh) -> tuple[np.ndarray, np.ndarray]:
@@ -154,16 +113,17 @@ def divided_cells(x: np.ndarray, radius: np.ndarray, mesh: BoxMesh) -> tuple[np.
     x = np.ascontiguousarray(x, dtype=float)
     radius = np.ascontiguousarray(radius, dtype=float)
     cells = np.empty((len(radius), len(DIVIDED_POINTS)), np.int64)
-    centre = _divided_cells(x, radius, DIVIDED_POINTS, mesh.nx, mesh.ny, mesh.nz, float(mesh.h), cells)
+    centre = np.empty(len(radius), np.int64)
+    divided_marker_cells(x, radius, DIVIDED_POINTS, mesh.nx, mesh.ny, mesh.nz, float(mesh.h), cells, centre)
     return cells, centre
 
 
 def divided(x: np.ndarray, radius: np.ndarray, mesh: BoxMesh) -> ParticleCells:
-    """The `divided` voidfraction model (facts 4.1): 29 equal-volume marker points per sphere.
+    """The `divided` voidfraction model (dividedVoidFraction.C): 29 equal-volume marker points per sphere.
 
     Each marker point found in the mesh carries 1/29 of the volume to its
     cell; points outside are lumped into the centre cell. A particle whose
-    centre is outside the mesh carries nothing (facts 4.1, 4.3).
+    centre is outside the mesh carries nothing (dividedVoidFraction.C).
     """
     n = len(radius)
     cells, centre = divided_cells(x, radius, mesh)
@@ -174,7 +134,7 @@ def divided(x: np.ndarray, radius: np.ndarray, mesh: BoxMesh) -> ParticleCells:
 
 
 def centre(x: np.ndarray, radius: np.ndarray, mesh: BoxMesh) -> ParticleCells:
-    """The `centre` voidfraction model (facts 4.2): all of the volume in the centre cell."""
+    """The `centre` voidfraction model (centreVoidFraction.C): all of the volume in the centre cell."""
     cells = mesh.cell_of(x)
     keep = cells >= 0
     index = np.arange(len(radius))[keep]
@@ -182,7 +142,7 @@ def centre(x: np.ndarray, radius: np.ndarray, mesh: BoxMesh) -> ParticleCells:
 
 
 def voidfraction(cells: ParticleCells, radius: np.ndarray, mesh: BoxMesh, alpha_min: float) -> np.ndarray:
-    """Cell voidfraction eps = 1 - sum_i w_ic V_i / V_c, clipped at alphaMin (facts 4.1)."""
+    """Cell voidfraction eps = 1 - sum_i w_ic V_i / V_c, clipped at alphaMin (dividedVoidFraction.C)."""
     volume = 4.0 / 3.0 * math.pi * radius[cells.particle] ** 3 * cells.weight
     solid = np.bincount(cells.cell, weights=volume, minlength=mesh.n_cells) / mesh.cell_volume
     return np.maximum(1.0 - solid, alpha_min)
@@ -191,7 +151,7 @@ def voidfraction(cells: ParticleCells, radius: np.ndarray, mesh: BoxMesh, alpha_
 def cell_average(cells: ParticleCells, values: np.ndarray, weights: np.ndarray, mesh: BoxMesh) -> np.ndarray:
     """Per-cell average of per-particle vectors, weighted by w_ic * weights_i; 0 in empty cells.
 
-    With weights = 1 this is the `dense` averaging of Us (facts 4.4); with
+    With weights = 1 this is the `dense` averaging of Us (dense.C); with
     weights = K_i it is the drag-weighted particle velocity of the momentum source.
     """
     w = cells.weight * weights[cells.particle]
@@ -209,8 +169,23 @@ def cell_sum(cells: ParticleCells, values: np.ndarray, mesh: BoxMesh) -> np.ndar
     return np.bincount(cells.cell, weights=cells.weight * values[cells.particle], minlength=mesh.n_cells)
 
 
+@numba.njit(cache=True, error_model="numpy")
+def difelice_scalar(d: float, eps: float, speed: float, rho_f: float, nu: float) -> float:
+    """Di Felice K_i (kg/s) of one particle of diameter d at voidfraction eps and slip speed |u_r|;
+    the formula of `difelice_coefficient` (DiFeliceDrag.C), compiled for the exchange kernels."""
+    re = eps * d * speed / nu
+    chi = 3.7 - 0.65 * math.exp(-0.5 * (1.5 - math.log10(re)) ** 2) if re > 0 else 3.7
+    cd_speed = (0.63 * math.sqrt(speed) + 4.8 * math.sqrt(nu / (eps * d))) ** 2
+    return 0.125 * rho_f * math.pi * d**2 * eps ** (2.0 - chi) * cd_speed
+
+
+_difelice_ufunc = numba.vectorize(["float64(float64, float64, float64, float64, float64)"], cache=True)(
+    difelice_scalar.py_func
+)
+
+
 def difelice_coefficient(d: np.ndarray, eps: np.ndarray, u_rel: np.ndarray, rho_f: float, nu: float) -> np.ndarray:
-    """Di Felice drag coefficient K_i (kg/s), F_i = K_i (u_f - v_i) (J19 eqs. C.10-C.12; facts 3).
+    """Di Felice drag coefficient K_i (kg/s), F_i = K_i (u_f - v_i) (J19 eqs. C.10-C.12; DiFeliceDrag.C).
 
         Re_p = eps d |u_r| / nu,  C_d = (0.63 + 4.8 / sqrt(Re_p))^2,
         chi = 3.7 - 0.65 exp(-(1.5 - log10 Re_p)^2 / 2),
@@ -218,12 +193,7 @@ def difelice_coefficient(d: np.ndarray, eps: np.ndarray, u_rel: np.ndarray, rho_
 
     C_d |u_r| is evaluated as (0.63 sqrt|u_r| + 4.8 sqrt(nu / (eps d)))^2, which
     is finite as Re_p -> 0, where K -> 2.88 pi rho_f nu d eps^(1 - chi) with
-    chi = 3.7 (0.96 x Stokes drag at eps = 1, facts 3).
+    chi = 3.7 (0.96 x Stokes drag at eps = 1).
     """
     speed = np.linalg.norm(u_rel, axis=-1)
-    re = eps * d * speed / nu
-    with np.errstate(divide="ignore"):
-        log_re = np.where(re > 0, np.log10(np.where(re > 0, re, 1.0)), -np.inf)
-    chi = 3.7 - 0.65 * np.exp(-0.5 * (1.5 - log_re) ** 2)
-    cd_speed = (0.63 * np.sqrt(speed) + 4.8 * np.sqrt(nu / (eps * d))) ** 2
-    return 0.125 * rho_f * math.pi * d**2 * eps ** (2.0 - chi) * cd_speed
+    return _difelice_ufunc(d, eps, speed, rho_f, nu)
