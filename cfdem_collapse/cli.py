@@ -14,10 +14,12 @@ from cfdem_collapse.case.render import render_case
 from cfdem_collapse.run.runner import RunError, choose_engine, engine_commands, load_case, run_case
 from cfdem_collapse.scene import presets, summary
 from cfdem_collapse.scene.definition import Fluid, Particles, Scene, SceneError
+from cfdem_collapse.study.cli import study_app
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
 out = Console(width=140)
 err = Console(stderr=True, soft_wrap=True)
+app.add_typer(study_app, name="study")
 
 Regime_ = Annotated[str | None, typer.Option("--regime", help="free-fall | inertial | viscous")]
 Size_ = Annotated[str | None, typer.Option("--size", help="L | M | S (d_p = 5, 1, 0.2 mm)")]

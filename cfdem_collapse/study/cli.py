@@ -1,0 +1,125 @@
+"""`collapse study`: many cases from one spec, on this machine or on a Slurm cluster."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from cfdem_collapse.run.runner import RunError
+from cfdem_collapse.scene.definition import SceneError
+from cfdem_collapse.study.execute import EXECUTORS, failures, open_study, run_study, states
+from cfdem_collapse.study.folder import SPEC, State
+from cfdem_collapse.study.slurm import SlurmOptions
+from cfdem_collapse.study.spec import StudyError, find_spec, load_spec, shipped_specs
+
+study_app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
+out = Console(width=140)
+err = Console(stderr=True, soft_wrap=True)
+_ERRORS = (StudyError, SceneError, RunError, FileExistsError)
+
+
+def _fail(error: Exception) -> None:
+    err.print(f"[bold red]error:[/] {error}")
+    raise typer.Exit(2)
+
+
+def _default_out(spec_file: Path, name: str) -> Path:
+    """A study's own study.toml runs in its folder; any other spec in runs/<name>."""
+    if spec_file.name == SPEC and (spec_file.parent / "members").is_dir():
+        return spec_file.parent
+    return Path("runs") / name
+
+
+@study_app.command("run")
+def run(
+    spec_file: Annotated[Path, typer.Argument(help="study spec (TOML), or the name of a shipped one")],
+    out_dir: Annotated[Path | None, typer.Option("--out", help="study folder (default: runs/<name>)")] = None,
+    executor: Annotated[str, typer.Option("--executor", help=" | ".join(EXECUTORS))] = "local",
+    jobs: Annotated[
+        int | None, typer.Option("--jobs", help="local: members at once (default: cores // ranks per member)")
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="run finished members again (old results archived)")] = False,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="print each member's commands only")] = False,
+    partition: Annotated[str | None, typer.Option("--partition", help="slurm: sbatch --partition")] = None,
+    time_limit: Annotated[str | None, typer.Option("--time", help="slurm: sbatch --time per member")] = None,
+    account: Annotated[str | None, typer.Option("--account", help="slurm: sbatch --account")] = None,
+    wait: Annotated[bool, typer.Option("--wait/--no-wait", help="slurm: wait for the jobs to end")] = True,
+) -> None:
+    """Run every member that is not finished (interrupted ones resume); then write study.csv/parquet."""
+    try:
+        path = find_spec(str(spec_file))
+        spec = load_spec(path)
+        study = out_dir or _default_out(path, spec.name)
+        final = run_study(
+            spec, study, executor, jobs, force, dry_run, SlurmOptions(partition, time_limit, account), wait, err
+        )
+    except _ERRORS as error:
+        _fail(error)
+    except KeyboardInterrupt:
+        raise typer.Exit(130) from None
+    if dry_run:
+        return
+    done = sum(s.state is State.FINISHED for s in final)
+    out.print(f"{study}: {done} / {len(final)} members finished; `collapse study analyze {study}` for figures")
+    problems = failures(final)
+    for line in problems:
+        out.print(f"  {line}")
+    if executor == "local" and problems:
+        raise typer.Exit(1)
+
+
+@study_app.command("status")
+def status(study_dir: Annotated[Path, typer.Argument(help="study folder")]) -> None:
+    """A table: member, state, progress, wall time (and why a member did not finish)."""
+    try:
+        study = open_study(study_dir)
+        current = states(study)
+    except _ERRORS as error:
+        _fail(error)
+    table = Table(title=f"study {study.name} ({study_dir})")
+    for column in ("member", "state", "progress", "wall time (s)", "note"):
+        table.add_column(column, no_wrap=column != "note")
+    for s in current:
+        wall = f"{s.wall_time:.1f}" if s.wall_time is not None else ""
+        table.add_row(s.member.id, s.state.value, s.progress, wall, s.note)
+    out.print(table)
+
+
+@study_app.command("analyze")
+def analyze(study_dir: Annotated[Path, typer.Argument(help="study folder")]) -> None:
+    """study.csv and study.parquet (one row per member) and figures/*.png."""
+    from cfdem_collapse.study import figures  # matplotlib only here
+    from cfdem_collapse.study.collect import study_table, write_table
+
+    try:
+        study = open_study(study_dir)
+        current = states(study)
+    except _ERRORS as error:
+        _fail(error)
+    table = study_table(study_dir, current, study.reference)
+    for path in [*write_table(study_dir, table), *figures.draw(study_dir, current, study.reference, table)]:
+        out.print(f"wrote {path}")
+
+
+@study_app.command("list")
+def list_specs() -> None:
+    """The study specs the project ships (studies/*.toml)."""
+    for name, path in shipped_specs().items():
+        try:
+            description = load_spec(path).description.strip().splitlines()[0]
+        except (StudyError, IndexError):
+            description = ""
+        out.print(f"[bold]{name}[/]: {description}")
+
+
+@study_app.command("show")
+def show(name: Annotated[str, typer.Argument(help="a shipped study's name")]) -> None:
+    """Print a shipped spec (copy it to make your own)."""
+    try:
+        print(find_spec(name).read_text(), end="")
+    except _ERRORS as error:
+        _fail(error)

@@ -1,0 +1,70 @@
+"""One row per member: its varied values, state, costs and metrics -> study.csv and study.parquet.
+
+Costs come from the member's manifest.json (wall time of each stage `collapse
+run` recorded, summed over attempts; DEM steps), metrics from post/series.csv
+(metrics.py); the reference member's series gives the largest differences.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from cfdem_collapse.scene.physics import select_physics
+from cfdem_collapse.study.folder import SERIES, MemberState, State, member_dir, read_manifest
+from cfdem_collapse.study.members import Member
+from cfdem_collapse.study.metrics import difference_to_reference, member_metrics
+
+#: Columns that identify a member and its run; everything after them depends on the run's numbers.
+ID_COLUMNS = ["id", "state", "note"]
+
+
+def _costs(manifest: dict[str, Any], member: Member) -> dict[str, Any]:
+    """Wall time per stage (s), DEM and CFD steps, ranks and engine."""
+    assert member.scene is not None
+    row: dict[str, Any] = {"engine": manifest.get("engine"), "n_procs": member.scene.numerics.n_procs}
+    for command in manifest.get("commands", []):
+        key = f"wall_{command['name']}"
+        row[key] = row.get(key, 0.0) + float(command.get("wall_time", 0.0))
+    row["wall_time"] = manifest.get("wall_time", math.nan)
+    row["dem_steps"] = manifest.get("n_steps", member.scene.n_steps)
+    fluid = select_physics(member.scene).fluid
+    row["cfd_steps"] = math.ceil(row["dem_steps"] / member.scene.numerics.coupling_interval) if fluid else 0
+    return row
+
+
+def read_series(study: Path, member: Member) -> pd.DataFrame:
+    return pd.read_csv(member_dir(study, member.id) / SERIES)
+
+
+def study_table(study: Path, states: list[MemberState], reference: str | None) -> pd.DataFrame:
+    """The study's table, one row per member in spec order."""
+    finished = {s.member.id: s.member for s in states if s.state is State.FINISHED}
+    ref = finished.get(reference) if reference else None
+    ref_series = read_series(study, ref) if ref is not None else None
+    rows = []
+    for s in states:
+        member = s.member
+        row: dict[str, Any] = {"id": member.id, **member.values, "state": s.state.value, "note": s.note}
+        if member.scene is not None:
+            row.update(_costs(read_manifest(member_dir(study, member.id)), member))
+        if member.id in finished:
+            assert member.scene is not None
+            series = read_series(study, member)
+            row["grains"] = int(series["n_p"].iloc[0])
+            row.update(member_metrics(series, member.scene))
+            if ref is not None and ref_series is not None and ref.scene is not None:
+                row["reference"] = ref.id
+                row.update(difference_to_reference(series, member.scene, ref_series, ref.scene))
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def write_table(study: Path, table: pd.DataFrame) -> list[Path]:
+    """study.csv and study.parquet (pyarrow)."""
+    table.to_csv(study / "study.csv", index=False)
+    table.to_parquet(study / "study.parquet", index=False)
+    return [study / "study.csv", study / "study.parquet"]

@@ -1,0 +1,230 @@
+"""Run a study: prepare its folder, pick the members that are not finished, run them on an executor,
+show progress, and write study.csv/parquet at the end.
+
+Idempotent: a finished member is not run again (unless force), an interrupted
+one resumes, a failed one starts over (its old outputs archived by the
+runner), an invalid one is listed with its error, and a member that a live
+process or Slurm job already runs is left to it.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn, TimeRemainingColumn
+
+from cfdem_collapse.scene.definition import Scene
+from cfdem_collapse.study import slurm
+from cfdem_collapse.study.collect import study_table, write_table
+from cfdem_collapse.study.folder import (
+    SPEC,
+    MemberState,
+    State,
+    claim_key,
+    local_claim_alive,
+    member_commands,
+    member_dir,
+    member_state,
+    prepare,
+    progress_fraction,
+    read_claim,
+    read_manifest,
+)
+from cfdem_collapse.study.local import LocalExecutor, Task, check_jobs, default_jobs
+from cfdem_collapse.study.members import Member, expand
+from cfdem_collapse.study.spec import StudyError, StudySpec
+
+INDEX = "members.json"
+EXECUTORS = ("local", "slurm")
+#: Seconds between two looks at the Slurm queue while waiting for a study's jobs.
+SLURM_POLL = 2.0
+_ACTIVE = (State.RUNNING, State.QUEUED)
+
+
+@dataclass(frozen=True)
+class Study:
+    """An opened study folder: its spec's members and reference, from members.json."""
+
+    path: Path
+    name: str
+    members: list[Member]
+    reference: str | None
+    engine: str
+
+
+def write_index(spec: StudySpec, path: Path, members: list[Member]) -> None:
+    """members.json: ids, values and errors of the members (their scenes are in members/<id>/scene.toml)."""
+    reference = spec.reference or next((m.id for m in members if m.scene is not None), None)
+    index = {
+        "name": spec.name,
+        "reference": reference,
+        "engine": spec.engine,
+        "members": [{"id": m.id, "values": m.values, "error": m.error} for m in members],
+    }
+    (path / INDEX).write_text(json.dumps(index, indent=2))
+
+
+def open_study(path: Path) -> Study:
+    """Open a study folder that `study run` prepared."""
+    index_file = path / INDEX
+    if not index_file.exists():
+        raise StudyError(f"{path} is not a study folder (no {INDEX}): create it with `collapse study run SPEC.toml`")
+    index = json.loads(index_file.read_text())
+    members = []
+    for m in index["members"]:
+        scene = None if m["error"] else Scene.load(member_dir(path, m["id"]) / "scene.toml")
+        members.append(Member(m["id"], m["values"], scene, m["error"]))
+    return Study(path, index["name"], members, index["reference"], index["engine"])
+
+
+def states(study: Study) -> list[MemberState]:
+    """Every member's state; Slurm is asked (squeue, then sacct for ended jobs) only if a member has a job."""
+    claims = {m.id: read_claim(study.path, m.id) for m in study.members}
+    alive = {claim_key(c): "local" for c in claims.values() if c.get("executor") == "local" and local_claim_alive(c)}
+    if any(c.get("executor") == "slurm" for c in claims.values()):
+        alive.update(slurm.queue())
+    result = [member_state(study.path, m, alive) for m in study.members]
+    ended = [
+        claims[s.member.id]["job"] for s in result if s.state is State.INTERRUPTED and "job" in claims[s.member.id]
+    ]
+    finals = slurm.final_states(ended) if ended else {}
+    out = []
+    for s in result:
+        claim = claims[s.member.id]
+        if s.state is State.INTERRUPTED and claim.get("executor") == "slurm":
+            how = finals.get(claim_key(claim), "state unknown: Slurm accounting is off")
+            s = MemberState(s.member, s.state, f"Slurm job {claim['job']} ended ({how}); {s.note}")
+        out.append(s)
+    return out
+
+
+class StudyProgress:
+    """One bar for the whole study (members done / total, ETA) and one line per running member."""
+
+    def __init__(self, console: Console, total: int, done: int, started: set[str]) -> None:
+        self.console, self.started = console, started
+        self.progress = Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[note]}"),
+            TimeRemainingColumn(),
+            console=console,
+            disable=not console.is_terminal,
+        )
+        self.overall = self.progress.add_task("members", total=total, completed=done, note="")
+        self.lines: dict[str, TaskID] = {}
+        self.reported: set[str] = set()
+        self.done = done
+
+    def __enter__(self) -> StudyProgress:
+        self.progress.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.progress.__exit__(None, None, None)
+
+    def update(self, study: Study, current: list[MemberState]) -> None:
+        finished = sum(s.state is State.FINISHED for s in current)
+        partial = 0.0
+        for s in current:
+            key = s.member.id
+            if s.state is State.RUNNING:
+                manifest = read_manifest(member_dir(study.path, key))
+                partial += progress_fraction(s.progress, manifest)
+                if key not in self.lines:
+                    self.lines[key] = self.progress.add_task(f"  {key}", total=None, note="")
+                self.progress.update(self.lines[key], note=s.progress or "starting")
+            elif key in self.lines:
+                self.progress.remove_task(self.lines.pop(key))
+            ended = s.state in (State.FINISHED, State.FAILED, State.INTERRUPTED)
+            if ended and key in self.started and key not in self.reported and key not in self.lines:
+                self.reported.add(key)
+                self.console.print(f"[{finished}/{len(current)}] {key}: {s.state.value}")
+        self.progress.update(self.overall, completed=finished + partial, note=f"{len(self.lines)} running")
+
+
+def _tasks(study: Study, current: list[MemberState], force: bool) -> list[Task]:
+    tasks = []
+    for s in current:
+        if s.state in (State.INVALID, *_ACTIVE) or s.member.scene is None:
+            continue
+        commands = member_commands(study.path, s, study.engine, force)
+        if commands:
+            tasks.append(Task(s.member.id, commands, s.member.scene.numerics.n_procs))
+    return tasks
+
+
+def run_study(
+    spec: StudySpec,
+    path: Path,
+    executor: str = "local",
+    jobs: int | None = None,
+    force: bool = False,
+    dry_run: bool = False,
+    options: slurm.SlurmOptions | None = None,
+    wait: bool = True,
+    console: Console | None = None,
+) -> list[MemberState]:
+    """Bring every member of the study to finished; returns the members' states at the end."""
+    console = console or Console(stderr=True)
+    if executor not in EXECUTORS:
+        raise StudyError(f"--executor {executor}: choose one of {'|'.join(EXECUTORS)}")
+    members = expand(spec)
+    if dry_run:
+        study = Study(path, spec.name, members, spec.reference, spec.engine)
+        current = states(study) if (path / INDEX).exists() else [_fresh(m) for m in members]
+        for task in _tasks(study, current, force):
+            console.print(f"{task.member_id}: " + " && ".join(" ".join(argv) for argv in task.commands))
+        return current
+    prepare(spec, path, members)
+    write_index(spec, path, members)
+    study = open_study(path)
+    current = states(study)
+    tasks = _tasks(study, current, force)
+    if executor == "local":
+        jobs = jobs or default_jobs(tasks)
+        check_jobs(jobs, tasks)
+    done = sum(s.state is State.FINISHED for s in current) - (len(tasks) if force else 0)
+    console.print(f"study {spec.name}: {len(members)} members, {len(tasks)} to run ({executor}) in {path}")
+    if tasks:
+        started = {t.member_id for t in tasks}
+        with StudyProgress(console, len(members), max(done, 0), started) as progress:
+            try:
+                if executor == "local":
+                    LocalExecutor(path, jobs or 1).run(tasks, lambda _: progress.update(study, states(study)))
+                else:
+                    job_ids = slurm.submit(path, spec.name, tasks, options or slurm.SlurmOptions())
+                    console.print(f"submitted Slurm job(s) {', '.join(job_ids)}")
+                    while wait:
+                        now = states(study)
+                        progress.update(study, now)
+                        if not any(s.state in _ACTIVE for s in now):
+                            break
+                        time.sleep(SLURM_POLL)
+            except KeyboardInterrupt:
+                if executor == "slurm":
+                    console.print(f"stopped waiting; the jobs go on: `collapse study status {path}`")
+                else:
+                    console.print(f"interrupted; resume with `collapse study run {spec_hint(path)}`")
+                raise
+    final = states(study)
+    write_table(path, study_table(path, final, study.reference))
+    return final
+
+
+def spec_hint(path: Path) -> str:
+    return f"{path / SPEC} --out {path}"
+
+
+def _fresh(member: Member) -> MemberState:
+    return MemberState(member, State.INVALID if member.scene is None else State.PENDING, member.error or "")
+
+
+def failures(final: list[MemberState]) -> list[str]:
+    """One line per member that did not finish: its state and why (with its log)."""
+    return [f"{s.member.id}: {s.state.value}: {s.note}" for s in final if s.state is not State.FINISHED]

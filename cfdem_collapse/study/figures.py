@@ -1,0 +1,66 @@
+"""Study figures: every member's front and top curves (J19 Fig. 7 style), and what accuracy costs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from cfdem_collapse.analysis.series import normalized  # noqa: E402
+from cfdem_collapse.study.collect import read_series  # noqa: E402
+from cfdem_collapse.study.folder import MemberState, State  # noqa: E402
+
+
+def curves(study: Path, states: list[MemberState], reference: str | None, path: Path) -> Path:
+    """(x_f - l_i)/l_i and (y_t - h_i)/h_i against t/t_regime for every finished member; the reference in black."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.6), constrained_layout=True)
+    for s in states:
+        if s.state is not State.FINISHED or s.member.scene is None:
+            continue
+        norm = normalized(read_series(study, s.member), s.member.scene)
+        style = {"color": "k", "lw": 2.0, "zorder": 3} if s.member.id == reference else {"lw": 1.0}
+        a.plot(norm["t"], norm["x_f"], label=s.member.id, **style)
+        b.plot(norm["t"], norm["y_t"], **style)
+    a.set_xlabel("$t/t_{regime}$")
+    a.set_ylabel("$(x_f - l_i)/l_i$")
+    b.set_xlabel("$t/t_{regime}$")
+    b.set_ylabel("$(y_t - h_i)/h_i$")
+    a.legend(fontsize=6, frameon=False)
+    fig.suptitle(f"members (reference {reference}, thick)", fontsize=9)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def cost(table: pd.DataFrame, path: Path) -> Path:
+    """Release wall time against grains (log-log, fitted exponent b of wall ~ N^b), and error against cost."""
+    done = table[table["state"] == State.FINISHED.value]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.4), constrained_layout=True)
+    wall = done["wall_time"].to_numpy(float)
+    grains = done["grains"].to_numpy(float)
+    a.loglog(grains, wall, "ko")
+    if len(np.unique(grains)) >= 2:
+        slope = np.polyfit(np.log(grains), np.log(wall), 1)[0]
+        a.set_title(f"wall time ~ grains^{slope:.2f}", fontsize=9)
+    a.set_xlabel("grains")
+    a.set_ylabel("run wall time (s)")
+    if "max_diff_runout" in done:
+        b.plot(wall, done["max_diff_runout"], "ko", label="runout")
+        b.plot(wall, done["max_diff_top"], "s", color="0.5", label="top")
+        b.legend(frameon=False)
+    b.set_xlabel("run wall time (s)")
+    b.set_ylabel("max |difference to reference|")
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def draw(study: Path, states: list[MemberState], reference: str | None, table: pd.DataFrame) -> list[Path]:
+    out = study / "figures"
+    out.mkdir(exist_ok=True)
+    return [curves(study, states, reference, out / "curves.png"), cost(table, out / "cost.png")]

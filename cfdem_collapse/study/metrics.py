@@ -1,0 +1,78 @@
+"""Per-member metrics from post/series.csv, in J19's dimensionless form (Figs. 7-8).
+
+All times are in units of the member's regime time scale t_regime (t_F, t_I or
+t_V, J19 eqs. 10-12); lengths as J19 Fig. 7: runout (x_f - l_i)/l_i and top
+(y_t - h_i)/h_i; energies over E_0 (eq. 26).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from cfdem_collapse.analysis.series import normalized
+from cfdem_collapse.scene.definition import Scene
+
+#: The front has arrested once it stays within this fraction of l_i of its final position. J19 (section 4.3)
+#: reads the arrest off Fig. 7's front curves ("duration ... to arrest ~3.5" t_F dry, ~2.5 t_I inertial);
+#: 1% of l_i is below one step of the measured front (series.PROFILE_DX = d_p/2, 1.7% of l_i = 30 d_p), so
+#: the arrest time is the time of the front's last step.
+ARREST_RUNOUT_TOLERANCE = 0.01
+#: ... and the run has come to rest at its last frame when (E_kx^p + E_ky^p)/E_0 is below this (J19 Fig. 8
+#: shows ~1e-4 after the arrest); otherwise the arrest time is not known (NaN).
+ARREST_ENERGY = 1e-3
+
+
+def arrest_time(t: np.ndarray, runout: np.ndarray, energy: np.ndarray) -> float:
+    """First normalised time after which |runout(t) - runout(end)| <= ARREST_RUNOUT_TOLERANCE for good.
+
+    NaN when the member is still moving at its last frame (energy[-1] > ARREST_ENERGY): the run ended
+    before the collapse did.
+    """
+    if energy[-1] > ARREST_ENERGY:
+        return math.nan
+    moving = np.flatnonzero(np.abs(runout - runout[-1]) > ARREST_RUNOUT_TOLERANCE)
+    return float(t[moving[-1] + 1]) if moving.size else float(t[0])
+
+
+def _peak(t: pd.Series, values: pd.Series) -> tuple[float, float]:
+    i = int(np.argmax(values.to_numpy()))
+    return float(values.iloc[i]), float(t.iloc[i])
+
+
+def member_metrics(series: pd.DataFrame, scene: Scene) -> dict[str, float]:
+    """Final runout and top, arrest time, peaks of E_kx^p/E_0 and E_ky^p/E_0 (and fluid ones) with their times."""
+    norm = normalized(series, scene)
+    energy = (norm["Ekx_p"] + norm["Eky_p"]).to_numpy()
+    out = {
+        "runout": float(norm["x_f"].iloc[-1]),
+        "top": float(norm["y_t"].iloc[-1]),
+        "t_end": float(norm["t"].iloc[-1]),
+        "t_arrest": arrest_time(norm["t"].to_numpy(), norm["x_f"].to_numpy(), energy),
+    }
+    peaks = {"Ekx_p": norm["Ekx_p"], "Eky_p": norm["Eky_p"]}
+    for column in ("Ekx_f", "Eky_f"):  # present where the case has CFD output (foam_fields.merge_fluid_energies)
+        if column in series:
+            peaks[column] = series[column] / series["E0"]
+    for name, values in peaks.items():
+        out[f"peak_{name}"], out[f"t_peak_{name}"] = _peak(norm["t"], values)
+    return out
+
+
+def difference_to_reference(
+    series: pd.DataFrame, scene: Scene, ref: pd.DataFrame, ref_scene: Scene
+) -> dict[str, float]:
+    """max over normalised time of |q(t) - q_ref(t)| for q = runout and top, on the common time range.
+
+    The reference's curve is interpolated linearly at the member's frame times (members may have other
+    frame spacings or time scales); frames outside the reference's time range are left out.
+    """
+    a, b = normalized(series, scene), normalized(ref, ref_scene)
+    inside = (a["t"] >= b["t"].iloc[0]) & (a["t"] <= b["t"].iloc[-1])
+    out = {}
+    for column, name in (("x_f", "runout"), ("y_t", "top")):
+        diff = np.abs(a.loc[inside, column].to_numpy() - np.interp(a.loc[inside, "t"], b["t"], b[column]))
+        out[f"max_diff_{name}"] = float(diff.max()) if diff.size else math.nan
+    return out
