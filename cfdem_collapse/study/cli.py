@@ -68,7 +68,7 @@ def run(
     problems = failures(final)
     for line in problems:
         out.print(f"  {line}")
-    if executor == "local" and problems:
+    if problems:
         raise typer.Exit(1)
 
 

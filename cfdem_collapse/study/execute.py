@@ -226,5 +226,5 @@ def _fresh(member: Member) -> MemberState:
 
 
 def failures(final: list[MemberState]) -> list[str]:
-    """One line per member that did not finish: its state and why (with its log)."""
-    return [f"{s.member.id}: {s.state.value}: {s.note}" for s in final if s.state is not State.FINISHED]
+    """One line per member that did not finish and is not queued or running: its state and why (with its log)."""
+    return [f"{s.member.id}: {s.state.value}: {s.note}" for s in final if s.state not in (State.FINISHED, *_ACTIVE)]

@@ -20,7 +20,7 @@ import platform
 import re
 import sys
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +34,7 @@ SERIES = Path("post/series.csv")
 _PROGRESS = re.compile(r"^(\w+): t = ([-+0-9.eE]+) / ([-+0-9.eE]+) s \((\d+)%")
 
 
-class State(str, Enum):
+class State(StrEnum):
     PENDING = "pending"  # not started
     QUEUED = "queued"  # submitted to Slurm, not started
     RUNNING = "running"

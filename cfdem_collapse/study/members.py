@@ -106,19 +106,21 @@ def build_member(spec: StudySpec, values: dict[str, Any]) -> Member:
     fields = {k: v for k, v in values.items() if k not in PRESET_AXES}
     try:
         base, resolution = _base_scene(spec, preset_values)
-        ident = member_id(base.name, values, resolution)
-        scene = apply_overrides(base, {**spec.fixed, **fields}).replace(name=ident)
-        return Member(ident, values, scene)
-    except SceneError as error:
-        name = spec.base.scene_file.stem if spec.base.scene_file else str(values.get("regime", spec.base.regime))
+    except SceneError as error:  # an unknown regime or size, a resolution below the minimum
+        name = spec.base.scene_file.stem if spec.base.scene_file else "preset"
         return Member(member_id(name, values, None), values, None, str(error))
+    ident = member_id(base.name, values, resolution)
+    try:
+        return Member(ident, values, apply_overrides(base, {**spec.fixed, **fields}).replace(name=ident))
+    except SceneError as error:
+        return Member(ident, values, None, str(error))
 
 
 def expand(spec: StudySpec) -> list[Member]:
     """All members: the product of the axes (first axis slowest) or the explicit list, ids unique."""
     if spec.axes:
         keys = list(spec.axes)
-        combos = [dict(zip(keys, combo)) for combo in itertools.product(*spec.axes.values())]
+        combos = [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*spec.axes.values())]
     else:
         combos = spec.members
     members = [build_member(spec, values) for values in combos]

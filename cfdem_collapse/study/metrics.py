@@ -20,18 +20,18 @@ from cfdem_collapse.scene.definition import Scene
 #: 1% of l_i is below one step of the measured front (series.PROFILE_DX = d_p/2, 1.7% of l_i = 30 d_p), so
 #: the arrest time is the time of the front's last step.
 ARREST_RUNOUT_TOLERANCE = 0.01
-#: ... and the run has come to rest at its last frame when (E_kx^p + E_ky^p)/E_0 is below this (J19 Fig. 8
-#: shows ~1e-4 after the arrest); otherwise the arrest time is not known (NaN).
-ARREST_ENERGY = 1e-3
+#: ... and the collapse is over at the last frame when the grains' kinetic energy E_kx^p + E_ky^p has decayed
+#: below this fraction of its peak (J19 Fig. 8: two decades below the peak by t/t_F = 4); otherwise the run
+#: ended before the collapse did and the arrest time is not known (NaN).
+ARREST_ENERGY_FRACTION = 0.05
 
 
 def arrest_time(t: np.ndarray, runout: np.ndarray, energy: np.ndarray) -> float:
     """First normalised time after which |runout(t) - runout(end)| <= ARREST_RUNOUT_TOLERANCE for good.
 
-    NaN when the member is still moving at its last frame (energy[-1] > ARREST_ENERGY): the run ended
-    before the collapse did.
+    NaN when the grains still move at the last frame (energy[-1] > ARREST_ENERGY_FRACTION x its peak).
     """
-    if energy[-1] > ARREST_ENERGY:
+    if energy[-1] > ARREST_ENERGY_FRACTION * energy.max():
         return math.nan
     moving = np.flatnonzero(np.abs(runout - runout[-1]) > ARREST_RUNOUT_TOLERANCE)
     return float(t[moving[-1] + 1]) if moving.size else float(t[0])

@@ -31,8 +31,8 @@ tables and are flattened back to dotted names.
 from __future__ import annotations
 
 import tomllib
-from importlib import resources
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 

@@ -1,0 +1,116 @@
+"""Study specs and members without running anything: axes, ids, overrides, and clear errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from cfdem_collapse.scene import presets
+from cfdem_collapse.scene.definition import SceneError
+from cfdem_collapse.study.members import apply_overrides, expand
+from cfdem_collapse.study.metrics import arrest_time
+from cfdem_collapse.study.spec import StudyError, find_spec, load_spec, parse_spec, shipped_specs
+
+ORIGIN = Path("/nowhere/spec.toml")
+
+
+def spec(body: str):
+    return parse_spec('name = "t"\n' + body, ORIGIN)
+
+
+def test_axes_product_ids_and_values() -> None:
+    members = expand(
+        spec(
+            '[base]\nregime = "inertial"\nsize = "M"\n'
+            "[set]\nnumerics.end_time = 0.1\n"
+            "[axes]\nresolution = [8, 14]\nparticles.youngs_modulus = [2.5e8, 1e7]\nnumerics.seed = [2]\n"
+        )
+    )
+    assert [m.id for m in members] == ["IM-r8-E2.5e8-s2", "IM-r8-E1e7-s2", "IM-r14-E2.5e8-s2", "IM-r14-E1e7-s2"]
+    m = members[3]
+    assert m.scene is not None and m.scene.name == m.id
+    assert m.scene.column.h_i == 14 and m.scene.particles.youngs_modulus == 1e7 and m.scene.numerics.seed == 2
+    assert m.scene.numerics.end_time == 0.1  # [set] reaches every member
+    assert m.scene.fluid == presets.preset("inertial", "M", 14).fluid  # the rest is the preset's
+
+
+def test_regime_axis_changes_the_preset() -> None:
+    members = expand(spec('[base]\nsize = "S"\nresolution = 6\n[axes]\nregime = ["free-fall", "viscous"]\n'))
+    assert [m.id for m in members] == ["FS-r6", "VS-r6"]
+    assert members[0].scene.fluid is None and members[1].scene.fluid is not None
+
+
+def test_invalid_member_keeps_its_error() -> None:
+    members = expand(
+        spec('[base]\nregime = "free-fall"\nsize = "M"\nresolution = 6\n[axes]\ncolumn.h_i = [6.0, 50.0]\n')
+    )
+    assert members[0].scene is not None
+    assert members[1].scene is None and "column.h_i = 50.0" in members[1].error and "domain.H" in members[1].error
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"particles.stiffness": 1.0}, "[particles] has no field 'stiffness'"),
+        ({"youngs_modulus": 1.0}, "not a scene field"),
+        ({"particles.youngs_modulus": -1.0}, "particles.youngs_modulus = -1.0: must be > 0"),
+    ],
+)
+def test_override_errors_name_the_field(overrides: dict, message: str) -> None:
+    with pytest.raises(SceneError) as error:
+        apply_overrides(presets.preset("free-fall", "M", 6), overrides)
+    assert message in str(error.value)
+
+
+def test_fluid_field_on_a_dry_base_adds_the_fluid() -> None:
+    scene = apply_overrides(presets.preset("free-fall", "M", 6), {"fluid.mu_f": 2e-3})
+    assert scene.fluid is not None and scene.fluid.mu_f == 2e-3
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("[axes]\nnumerics.seed = [1]\n", "[base] missing"),
+        ('[base]\nregime = "free-fall"\nsize = "M"\n', "no members"),
+        ('[base]\nregime = "free-fall"\nsize = "M"\n[axes]\nnumerics.seed = 3\n', "axes.numerics.seed = 3"),
+        ('[base]\nregime = "free-fall"\nsize = "M"\n[axes]\nnumerics.seed = [1, 1]\n', "values repeat"),
+        ('[base]\nregime = "free-fall"\nsize = "M"\nmesh = 1\n[axes]\nnumerics.seed = [1]\n', "['mesh'] in [base]"),
+        ('[base]\nscene = "absent.toml"\n[axes]\nnumerics.seed = [1]\n', "base.scene = 'absent.toml': no such file"),
+        ('colour = 1\n[base]\nregime = "free-fall"\nsize = "M"\n', "unknown key(s) ['colour']"),
+    ],
+)
+def test_spec_errors_name_the_key(body: str, message: str) -> None:
+    with pytest.raises(StudyError) as error:
+        spec(body)
+    assert message in str(error.value)
+
+
+def test_unknown_reference_and_duplicate_ids() -> None:
+    with pytest.raises(StudyError, match="reference = 'FM-r9': no such member"):
+        expand(spec('reference = "FM-r9"\n[base]\nregime = "free-fall"\nsize = "M"\n[axes]\nresolution = [6]\n'))
+    with pytest.raises(StudyError, match="same id"):
+        expand(
+            spec('[base]\nregime = "free-fall"\nsize = "M"\n[[members]]\nresolution = 6\n[[members]]\nresolution = 6\n')
+        )
+
+
+def test_shipped_specs_parse_and_expand() -> None:
+    specs = shipped_specs()
+    assert "accuracy_cost" in specs
+    for path in specs.values():
+        members = expand(load_spec(path))
+        assert members and all(m.scene is not None for m in members)
+    assert find_spec("accuracy_cost") == specs["accuracy_cost"]
+    with pytest.raises(StudyError, match="collapse study list"):
+        find_spec("no-such-study")
+
+
+def test_arrest_time_is_the_fronts_last_step() -> None:
+    import numpy as np
+
+    t = np.linspace(0, 5, 11)
+    runout = np.array([0, 0.2, 0.6, 1.0, 1.3, 1.45, 1.5, 1.502, 1.502, 1.503, 1.503])
+    energy = np.array([0, 0.05, 0.1, 0.08, 0.05, 0.02, 0.01, 0.004, 0.002, 0.001, 0.001])
+    assert arrest_time(t, runout, energy) == t[6]  # within 1% of l_i from t = 3 on
+    assert np.isnan(arrest_time(t, runout, np.full(11, 0.01)))  # still moving at the end: unknown

@@ -1,0 +1,146 @@
+"""The miniature study on the real LIGGGHTS: local pool (interrupted, then resumed) and a real Slurm cluster
+(a member killed by scancel, then resumed) give the same study.csv numbers; the invalid member is reported."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from tests.study.conftest import INVALID
+
+COLLAPSE = str(Path(sys.executable).with_name("collapse"))
+VALID = ["FM-r6-E2.5e6-s1", "FM-r6-E2.5e6-s2", "FM-r6-E5e6-s1", "FM-r6-E5e6-s2"]
+#: Columns that must agree between two runs of the same members (same seeds, same rank count).
+NUMBERS = ["grains", "dem_steps", "runout", "top", "t_arrest", "peak_Ekx_p", "t_peak_Ekx_p", "peak_Eky_p",
+           "t_peak_Eky_p", "max_diff_runout", "max_diff_top"]  # fmt: skip
+
+
+def collapse(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([COLLAPSE, *args], capture_output=True, text=True, env=env, timeout=900)
+
+
+def manifest(study: Path, member: str) -> dict:
+    path = study / "members" / member / "manifest.json"
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def in_packing(study: Path, member: str) -> bool:
+    """The member's run is in its first command, the packing (the runner records a command when it ends)."""
+    data = manifest(study, member)
+    return data.get("status") == "running" and not any("exit_status" in c for c in data.get("commands", []))
+
+
+def wait_until(condition, timeout: float, what: str) -> None:
+    deadline = time.time() + timeout
+    while not condition():
+        assert time.time() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.1)
+
+
+def finished(study: Path) -> set[str]:
+    return {m for m in VALID if manifest(study, m).get("status") == "finished"}
+
+
+@pytest.fixture(scope="module")
+def local_study(mini_spec: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict, str]:
+    """The study run locally with --jobs 2, stopped by SIGINT while members pack, then run again.
+
+    Returns the study folder, the manifests of the members that had finished before the interruption, and
+    the second run's output.
+    """
+    study = tmp_path_factory.mktemp("local") / "mini"
+    process = subprocess.Popen(
+        [COLLAPSE, "study", "run", str(mini_spec), "--out", str(study), "--jobs", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+    def mid_run() -> bool:  # some finished, and every running member is packing (it starts over on resume)
+        running = [m for m in VALID if manifest(study, m).get("status") == "running"]
+        return bool(finished(study)) and bool(running) and all(in_packing(study, m) for m in running)
+
+    wait_until(mid_run, 300, "a finished member and a packing one")
+    before = {m: manifest(study, m) for m in finished(study)}
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == 130, stderr
+    assert "resume with `collapse study run" in stderr
+    states = {m: manifest(study, m).get("status") for m in VALID}
+    assert "interrupted" in states.values(), states
+    second = collapse("study", "run", str(mini_spec), "--out", str(study), "--jobs", "2")
+    assert second.returncode == 1, second.stderr  # 1: the invalid member is listed as a problem
+    return study, before, second.stdout + second.stderr
+
+
+def test_interrupted_study_resumes_only_unfinished(local_study: tuple[Path, dict, str]) -> None:
+    study, before, output = local_study
+    assert f"{len(VALID) - len(before)} to run" in output
+    assert finished(study) == set(VALID)
+    for member, data in before.items():  # finished members were not run again
+        assert manifest(study, member) == data
+    rerun = [m for m in VALID if m not in before]
+    for member in rerun:  # the interrupted ones started over; their first attempt is archived, not deleted
+        if (study / "members" / member / "archive").exists():
+            archived = next((study / "members" / member / "archive").glob("*/manifest.json"))
+            assert json.loads(archived.read_text())["status"] == "interrupted"
+    assert any((study / "members" / m / "archive").exists() for m in rerun)
+
+
+def test_invalid_member_is_reported_and_others_finish(local_study: tuple[Path, dict, str]) -> None:
+    study, _, output = local_study
+    assert f"{INVALID}: invalid: column.h_i = 100.0" in output
+    table = pd.read_csv(study / "study.csv").set_index("id")
+    assert table.loc[INVALID, "state"] == "invalid"
+    assert (table.loc[VALID, "state"] == "finished").all()
+    assert not (study / "members" / INVALID).exists()
+
+
+def test_metrics_are_physical(local_study: tuple[Path, dict, str]) -> None:
+    study, _, _ = local_study
+    table = pd.read_csv(study / "study.csv").set_index("id").loc[VALID]
+    assert (table["runout"] > 0.3).all() and (table["top"] < 0).all()  # the column spread and fell
+    assert ((table["peak_Ekx_p"] > 0) & (table["peak_Ekx_p"] < 1)).all()  # bounded by E_0
+    assert (table["t_arrest"] > 1).all() and (table["t_arrest"] <= table["t_end"]).all()
+    ref = table.loc[VALID[0]]
+    assert ref["max_diff_runout"] == 0 and ref["reference"] == VALID[0]
+    assert (table.loc[VALID[1:], "max_diff_runout"] > 0).all()  # other seeds pack differently
+    assert (table["wall_packing"] > 0).all() and (table["wall_release"] > 0).all()
+    parquet = pd.read_parquet(study / "study.parquet").set_index("id")
+    pd.testing.assert_series_equal(parquet.loc[VALID, "runout"], table["runout"], check_names=False)
+
+
+def test_slurm_gives_the_local_numbers(
+    local_study: tuple[Path, dict, str], mini_spec: Path, slurm: dict[str, str], tmp_path: Path
+) -> None:
+    study = tmp_path / "mini"
+    submitted = collapse("study", "run", str(mini_spec), "--out", str(study), "--executor", "slurm", "--no-wait",
+                         env=slurm)  # fmt: skip
+    assert submitted.returncode == 1, submitted.stderr  # the invalid member
+    assert "submitted Slurm job" in submitted.stderr
+    victim = VALID[-1]
+    wait_until(lambda: in_packing(study, victim), 300, f"{victim} packing on Slurm")
+    job = json.loads((study / "logs" / f"{victim}.claim").read_text())["job"]
+    subprocess.run(["scancel", job], check=True, env=slurm)
+
+    def drained() -> bool:
+        return (
+            "slurm:" not in collapse("study", "status", str(study), env=slurm).stdout
+            and not subprocess.run(["squeue", "-h"], capture_output=True, text=True, env=slurm).stdout.strip()
+        )
+
+    wait_until(drained, 300, "the Slurm queue to drain")
+    status = collapse("study", "status", str(study), env=slurm).stdout
+    assert victim in status and "interrupted" in status and "accounting is off" in status
+    resumed = collapse("study", "run", str(mini_spec), "--out", str(study), "--executor", "slurm", env=slurm)
+    assert "1 to run (slurm)" in resumed.stderr, resumed.stderr
+    ours = pd.read_csv(study / "study.csv").set_index("id").loc[VALID, NUMBERS]
+    local = pd.read_csv(local_study[0] / "study.csv").set_index("id").loc[VALID, NUMBERS]
+    pd.testing.assert_frame_equal(ours, local)
