@@ -2,13 +2,14 @@
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
-APT_PACKAGES := liggghts libliggghts3 openfoam openmpi-bin
+APT_PACKAGES := liggghts libliggghts3 openfoam openmpi-bin slurm-wlm munge
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: setup demo test bench
 
-# Debian solvers: installed only if one of them is missing.
-.stamp-apt:
+# Debian solvers (and Slurm + munge for the study tests): installed only if one of them is missing;
+# checked again when this Makefile changes.
+.stamp-apt: Makefile
 	@if ! dpkg -s $(APT_PACKAGES) >/dev/null 2>&1; then \
 		$(SUDO) apt-get update && $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y $(APT_PACKAGES); \
 	else echo "solvers already installed: $(APT_PACKAGES)"; fi

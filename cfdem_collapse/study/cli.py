@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, NoReturn
 
 import typer
 from rich.console import Console
@@ -11,8 +11,8 @@ from rich.table import Table
 
 from cfdem_collapse.run.runner import RunError
 from cfdem_collapse.scene.definition import SceneError
-from cfdem_collapse.study.execute import EXECUTORS, failures, open_study, run_study, states
-from cfdem_collapse.study.folder import SPEC, State
+from cfdem_collapse.study.execute import EXECUTORS, Study, failures, open_study, run_study, states
+from cfdem_collapse.study.folder import SPEC, MemberState, State
 from cfdem_collapse.study.slurm import SlurmOptions
 from cfdem_collapse.study.spec import StudyError, find_spec, load_spec, shipped_specs
 
@@ -22,7 +22,7 @@ err = Console(stderr=True, soft_wrap=True)
 _ERRORS = (StudyError, SceneError, RunError, FileExistsError)
 
 
-def _fail(error: Exception) -> None:
+def _fail(error: Exception) -> NoReturn:
     err.print(f"[bold red]error:[/] {error}")
     raise typer.Exit(2)
 
@@ -72,14 +72,18 @@ def run(
         raise typer.Exit(1)
 
 
+def _open(study_dir: Path) -> tuple[Study, list[MemberState]]:
+    try:
+        study = open_study(study_dir)
+        return study, states(study)
+    except _ERRORS as error:
+        _fail(error)
+
+
 @study_app.command("status")
 def status(study_dir: Annotated[Path, typer.Argument(help="study folder")]) -> None:
     """A table: member, state, progress, wall time (and why a member did not finish)."""
-    try:
-        study = open_study(study_dir)
-        current = states(study)
-    except _ERRORS as error:
-        _fail(error)
+    study, current = _open(study_dir)
     table = Table(title=f"study {study.name} ({study_dir})")
     for column in ("member", "state", "progress", "wall time (s)", "note"):
         table.add_column(column, no_wrap=column != "note")
@@ -95,11 +99,7 @@ def analyze(study_dir: Annotated[Path, typer.Argument(help="study folder")]) -> 
     from cfdem_collapse.study import figures  # matplotlib only here
     from cfdem_collapse.study.collect import study_table, write_table
 
-    try:
-        study = open_study(study_dir)
-        current = states(study)
-    except _ERRORS as error:
-        _fail(error)
+    study, current = _open(study_dir)
     table = study_table(study_dir, current, study.reference)
     for path in [*write_table(study_dir, table), *figures.draw(study_dir, current, study.reference, table)]:
         out.print(f"wrote {path}")
