@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn, TimeRemainingColumn
+from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeRemainingColumn
 
 from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.study import slurm
@@ -29,6 +29,7 @@ from cfdem_collapse.study.folder import (
     member_commands,
     member_dir,
     member_state,
+    percent,
     prepare,
     progress_fraction,
     read_claim,
@@ -110,16 +111,14 @@ class StudyProgress:
         self.progress = Progress(
             TextColumn("{task.description}"),
             BarColumn(),
-            MofNCompleteColumn(),
             TextColumn("{task.fields[note]}"),
             TimeRemainingColumn(),
             console=console,
             disable=not console.is_terminal,
         )
-        self.overall = self.progress.add_task("members", total=total, completed=done, note="")
+        self.overall = self.progress.add_task("members", total=total, completed=done, note=f"{done}/{total}")
         self.lines: dict[str, TaskID] = {}
         self.reported: set[str] = set()
-        self.done = done
 
     def __enter__(self) -> StudyProgress:
         self.progress.__enter__()
@@ -137,15 +136,16 @@ class StudyProgress:
                 manifest = read_manifest(member_dir(study.path, key))
                 partial += progress_fraction(s.progress, manifest)
                 if key not in self.lines:
-                    self.lines[key] = self.progress.add_task(f"  {key}", total=None, note="")
-                self.progress.update(self.lines[key], note=s.progress or "starting")
+                    self.lines[key] = self.progress.add_task(f"  {key}", total=100, note="starting")
+                self.progress.update(self.lines[key], completed=percent(s.progress), note=s.progress or "starting")
             elif key in self.lines:
                 self.progress.remove_task(self.lines.pop(key))
             ended = s.state in (State.FINISHED, State.FAILED, State.INTERRUPTED)
             if ended and key in self.started and key not in self.reported and key not in self.lines:
                 self.reported.add(key)
                 self.console.print(f"[{finished}/{len(current)}] {key}: {s.state.value}")
-        self.progress.update(self.overall, completed=finished + partial, note=f"{len(self.lines)} running")
+        note = f"{finished}/{len(current)} done, {len(self.lines)} running"
+        self.progress.update(self.overall, completed=finished + partial, note=note)
 
 
 def _tasks(study: Study, current: list[MemberState], force: bool) -> list[Task]:
@@ -189,11 +189,11 @@ def run_study(
     if executor == "local":
         jobs = jobs or default_jobs(tasks)
         check_jobs(jobs, tasks)
-    done = sum(s.state is State.FINISHED for s in current) - (len(tasks) if force else 0)
+    started = {t.member_id for t in tasks}
+    done = sum(s.state is State.FINISHED and s.member.id not in started for s in current)
     console.print(f"study {spec.name}: {len(members)} members, {len(tasks)} to run ({executor}) in {path}")
     if tasks:
-        started = {t.member_id for t in tasks}
-        with StudyProgress(console, len(members), max(done, 0), started) as progress:
+        with StudyProgress(console, len(members), done, started) as progress:
             try:
                 if executor == "local":
                     LocalExecutor(path, jobs or 1).run(tasks, lambda _: progress.update(study, states(study)))

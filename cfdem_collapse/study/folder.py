@@ -127,13 +127,16 @@ def last_progress(log: Path) -> str:
     return ""
 
 
+def percent(progress: str) -> float:
+    """40.0 from 'release 40%' (last_progress); 0 when there is no progress yet."""
+    return float(progress.rsplit(" ", 1)[1].rstrip("%")) if progress else 0.0
+
+
 def progress_fraction(text: str, manifest: dict[str, Any]) -> float:
-    """Rough fraction done of a running member: finished commands plus the current one's percentage."""
-    commands = manifest.get("commands", [])
-    if not commands or not text:
-        return 0.0
-    done = sum("exit_status" in c for c in commands)
-    return min(0.95, (done + int(text.rsplit(" ", 1)[1].rstrip("%")) / 100) / (len(commands) + 1))
+    """Rough fraction done of a running member, for the overall ETA: the ended commands plus the current
+    one's percentage, over that plus one more (the run's stages are not known to the study)."""
+    ended = sum("exit_status" in c for c in manifest.get("commands", []))
+    return min(0.95, (ended + percent(text) / 100) / (ended + 2))
 
 
 def member_state(study: Path, member: Member, alive: dict[str, str]) -> MemberState:
