@@ -174,6 +174,8 @@ def run_study(
     console = console or Console(stderr=True)
     if executor not in EXECUTORS:
         raise StudyError(f"--executor {executor}: choose one of {'|'.join(EXECUTORS)}")
+    if executor == "slurm":
+        path = path.resolve()  # the job script runs elsewhere, in the study folder: every path in it is absolute
     members = expand(spec)
     if dry_run:
         study = Study(path, spec.name, members, spec.reference, spec.engine)
