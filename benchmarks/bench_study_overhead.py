@@ -7,15 +7,18 @@ step), the default end time 6 t_F, seeds 1-4 (equal cost, different packings).
 2. `collapse study run SPEC --jobs 1` (renders, runs, analyses, writes study.csv/parquet);
 3. `collapse study run SPEC --jobs 2` on the 2 cores.
 
+The three alternate for --rounds rounds (default 2) and each keeps its best
+time, so that a load spike on a shared machine hits one sample, not the ratio.
 Prints the wall times, the overhead (2) / (1) - 1 (target <= 2%) and the
 pool's speed-up (3) / (2) (target <= 0.6), with the load average before and
-after (the machine is shared: run it when it is quiet).
+after (run it when the machine is quiet).
 
-    .venv/bin/python benchmarks/bench_study_overhead.py
+    .venv/bin/python benchmarks/bench_study_overhead.py [--rounds 2]
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import subprocess
 import sys
@@ -47,26 +50,39 @@ def timed(*argvs: list[str]) -> float:
     return time.perf_counter() - start
 
 
+def by_hand_commands(tmp: Path, spec_file: Path, out: Path) -> list[list[str]]:
+    """What a user types for each member: run its scene into a case folder, then analyse it."""
+    commands = []
+    for member in expand(parse_spec(SPEC, spec_file)):
+        assert member.scene is not None
+        scene_file = tmp / f"{member.id}.toml"
+        scene_file.write_text(member.scene.to_toml())
+        case = str(out / member.id)
+        commands += [[COLLAPSE, "run", "--scene", str(scene_file), "--out", case], [COLLAPSE, "analyze", case]]
+    return commands
+
+
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--rounds", type=int, default=2)
+    rounds = parser.parse_args().rounds
     load_before = os.getloadavg()
+    hand, serial, pool = [], [], []
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         spec_file = tmp / "bench.toml"
         spec_file.write_text(SPEC)
-        by_hand = []
-        for member in expand(parse_spec(SPEC, spec_file)):
-            assert member.scene is not None
-            scene_file = tmp / f"{member.id}.toml"
-            scene_file.write_text(member.scene.to_toml())
-            case = str(tmp / "hand" / member.id)
-            by_hand += [[COLLAPSE, "run", "--scene", str(scene_file), "--out", case], [COLLAPSE, "analyze", case]]
-        hand = timed(*by_hand)
-        serial = timed([COLLAPSE, "study", "run", str(spec_file), "--out", str(tmp / "serial"), "--jobs", "1"])
-        pool = timed([COLLAPSE, "study", "run", str(spec_file), "--out", str(tmp / "pool"), "--jobs", "2"])
+        study = [COLLAPSE, "study", "run", str(spec_file), "--out"]
+        for i in range(rounds):
+            hand.append(timed(*by_hand_commands(tmp, spec_file, tmp / f"hand{i}")))
+            serial.append(timed([*study, str(tmp / f"serial{i}"), "--jobs", "1"]))
+            pool.append(timed([*study, str(tmp / f"pool{i}"), "--jobs", "2"]))
     load_after = os.getloadavg()
-    print(f"4 members by hand {hand:.1f} s, study --jobs 1 {serial:.1f} s, study --jobs 2 {pool:.1f} s")
-    print(f"study overhead {100 * (serial / hand - 1):+.1f}% (target <= 2%)")
-    print(f"--jobs 2 / --jobs 1 = {pool / serial:.3f} (target <= 0.6) on {os.cpu_count()} cores")
+    h, s, p = min(hand), min(serial), min(pool)
+    print(f"4 members, best of {rounds}: by hand {h:.1f} s, study --jobs 1 {s:.1f} s, study --jobs 2 {p:.1f} s")
+    print(f"  all samples: by hand {hand}, --jobs 1 {serial}, --jobs 2 {pool}")
+    print(f"study overhead {100 * (s / h - 1):+.1f}% (target <= 2%)")
+    print(f"--jobs 2 / --jobs 1 = {p / s:.3f} (target <= 0.6) on {os.cpu_count()} cores")
     print(f"load average (1, 5, 15 min) before {load_before}, after {load_after}")
 
 

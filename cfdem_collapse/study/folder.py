@@ -124,6 +124,8 @@ def last_progress(log: Path) -> str:
     for line in reversed(lines):
         if match := _PROGRESS.match(line):
             return f"{match.group(1)} {match.group(4)}%"
+        if line.startswith("== ") and " analyze " in line:  # the executors' header before each command
+            return "analyze 0%"
     return ""
 
 
