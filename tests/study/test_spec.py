@@ -114,3 +114,38 @@ def test_arrest_time_is_the_fronts_last_step() -> None:
     energy = np.array([0, 0.05, 0.1, 0.08, 0.05, 0.02, 0.01, 0.004, 0.002, 0.001, 0.001])
     assert arrest_time(t, runout, energy) == t[6]  # within 1% of l_i from t = 3 on
     assert np.isnan(arrest_time(t, runout, np.full(11, 0.01)))  # still moving at the end: unknown
+
+
+BASE = '[base]\nregime = "free-fall"\nsize = "M"\nresolution = 6\n'
+
+
+def test_a_study_folder_refuses_another_spec(tmp_path: Path) -> None:
+    from cfdem_collapse.study.folder import prepare
+
+    first = spec(BASE + "[axes]\nnumerics.seed = [1, 2]\n")
+    prepare(first, tmp_path / "s", expand(first))
+    assert (tmp_path / "s/members/FM-r6-s2/scene.toml").exists()
+    prepare(first, tmp_path / "s", expand(first))  # the same spec again: fine (idempotent)
+    other = spec(BASE + "[axes]\nnumerics.seed = [1, 3]\n")
+    with pytest.raises(StudyError, match="holds a different study"):
+        prepare(other, tmp_path / "s", expand(other))
+
+
+def test_dry_run_prints_each_members_commands_and_writes_nothing(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    spec_file = tmp_path / "s.toml"
+    spec_file.write_text('name = "t"\n' + BASE + "[axes]\nnumerics.seed = [1, 2]\n")
+    collapse = str(Path(sys.executable).with_name("collapse"))
+    result = subprocess.run(
+        [collapse, "study", "run", str(spec_file), "--out", str(tmp_path / "out"), "--dry-run"],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0, result.stderr
+    assert (
+        "FM-r6-s1: " in result.stderr
+        and f"run {tmp_path / 'out/members/FM-r6-s2'} --engine auto --np 1" in result.stderr
+    )
+    assert not (tmp_path / "out").exists()
