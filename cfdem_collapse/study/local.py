@@ -38,15 +38,20 @@ class Task:
     ranks: int
 
 
+def usable_cores() -> int:
+    """Cores this process may run on (its CPU affinity: a container's or a Slurm allocation's share)."""
+    return len(os.sched_getaffinity(0))
+
+
 def default_jobs(tasks: list[Task], cores: int | None = None) -> int:
     """As many members at once as the cores hold: cores // (largest rank count), at least 1."""
-    cores = cores or os.cpu_count() or 1
+    cores = cores or usable_cores()
     return max(1, cores // max((t.ranks for t in tasks), default=1))
 
 
 def check_jobs(jobs: int, tasks: list[Task], cores: int | None = None) -> None:
     """Refuse N members x ranks > cores (oversubscribed MPI ranks slow every member down)."""
-    cores = cores or os.cpu_count() or 1
+    cores = cores or usable_cores()
     ranks = max((t.ranks for t in tasks), default=1)
     if jobs < 1 or jobs * ranks > cores:
         raise StudyError(f"--jobs {jobs}: must be >= 1 and jobs x {ranks} MPI ranks per member <= {cores} cores")

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -17,6 +18,7 @@ from tests.study.conftest import INVALID
 
 COLLAPSE = str(Path(sys.executable).with_name("collapse"))
 VALID = ["FM-r6-E2.5e6-s1", "FM-r6-E2.5e6-s2", "FM-r6-E5e6-s1", "FM-r6-E5e6-s2"]
+JOBS = str(min(2, len(os.sched_getaffinity(0))))
 #: Columns that must agree between two runs of the same members (same seeds, same rank count).
 NUMBERS = ["grains", "dem_steps", "runout", "top", "t_arrest", "peak_Ekx_p", "t_peak_Ekx_p", "peak_Eky_p",
            "t_peak_Eky_p", "max_diff_runout", "max_diff_top"]  # fmt: skip
@@ -50,14 +52,14 @@ def finished(study: Path) -> set[str]:
 
 @pytest.fixture(scope="module")
 def local_study(mini_spec: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict, str]:
-    """The study run locally with --jobs 2, stopped by SIGINT while members pack, then run again.
+    """The study run locally with --jobs 2 (on 2 cores), stopped by SIGINT while members pack, then run again.
 
     Returns the study folder, the manifests of the members that had finished before the interruption, and
     the second run's output.
     """
     study = tmp_path_factory.mktemp("local") / "mini"
     process = subprocess.Popen(
-        [COLLAPSE, "study", "run", str(mini_spec), "--out", str(study), "--jobs", "2"],
+        [COLLAPSE, "study", "run", str(mini_spec), "--out", str(study), "--jobs", JOBS],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -75,7 +77,7 @@ def local_study(mini_spec: Path, tmp_path_factory: pytest.TempPathFactory) -> tu
     assert "resume with `collapse study run" in stderr
     states = {m: manifest(study, m).get("status") for m in VALID}
     assert "interrupted" in states.values(), states
-    second = collapse("study", "run", str(mini_spec), "--out", str(study), "--jobs", "2")
+    second = collapse("study", "run", str(mini_spec), "--out", str(study), "--jobs", JOBS)
     assert second.returncode == 1, second.stderr  # 1: the invalid member is listed as a problem
     return study, before, second.stdout + second.stderr
 
