@@ -4,14 +4,17 @@ The members: FM at h_i = 6 d_p, 100x softer (E = 2.5e6 Pa, a 10x longer DEM
 step), the default end time 6 t_F, seeds 1-4 (equal cost, different packings).
 
 1. by hand, one after another: `collapse run --scene M.toml --out DIR` then `collapse analyze DIR` per member;
-2. `collapse study run SPEC --jobs 1` (renders, runs, analyses, writes study.csv/parquet);
+2. the study with --jobs 1 (run_study in this process: renders, runs, analyses, writes study.csv/parquet);
 3. `collapse study run SPEC --jobs 2` on the 2 cores.
 
 The three alternate for --rounds rounds (default 2) and each keeps its best
 time, so that a load spike on a shared machine hits one sample, not the ratio.
 Prints the wall times, the overhead (2) / (1) - 1 (target <= 2%) and the
 pool's speed-up (3) / (2) (target <= 0.6), with the load average before and
-after (run it when the machine is quiet).
+after (run it when the machine is quiet). On a loaded machine the wall-time
+ratio is noisy, so the study's own CPU time is printed too (time.process_time
+of this process during (2): the orchestration alone, its members being child
+processes) as a fraction of (1): a load-independent bound on what the layer adds.
 
     .venv/bin/python benchmarks/bench_study_overhead.py [--rounds 2]
 """
@@ -26,6 +29,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from rich.console import Console
+
+from cfdem_collapse.study.execute import run_study
 from cfdem_collapse.study.members import expand
 from cfdem_collapse.study.spec import parse_spec
 
@@ -67,7 +73,7 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=2)
     rounds = parser.parse_args().rounds
     load_before = os.getloadavg()
-    hand, serial, pool = [], [], []
+    hand, serial, pool, cpu = [], [], [], []
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         spec_file = tmp / "bench.toml"
@@ -75,13 +81,17 @@ def main() -> None:
         study = [COLLAPSE, "study", "run", str(spec_file), "--out"]
         for i in range(rounds):
             hand.append(timed(*by_hand_commands(tmp, spec_file, tmp / f"hand{i}")))
-            serial.append(timed([*study, str(tmp / f"serial{i}"), "--jobs", "1"]))
+            wall, cpu_start = time.perf_counter(), time.process_time()
+            run_study(parse_spec(SPEC, spec_file), tmp / f"serial{i}", jobs=1, console=Console(quiet=True))
+            serial.append(time.perf_counter() - wall)
+            cpu.append(time.process_time() - cpu_start)
             pool.append(timed([*study, str(tmp / f"pool{i}"), "--jobs", "2"]))
     load_after = os.getloadavg()
     h, s, p = min(hand), min(serial), min(pool)
     print(f"4 members, best of {rounds}: by hand {h:.1f} s, study --jobs 1 {s:.1f} s, study --jobs 2 {p:.1f} s")
     print(f"  all samples: by hand {hand}, --jobs 1 {serial}, --jobs 2 {pool}")
     print(f"study overhead {100 * (s / h - 1):+.1f}% (target <= 2%)")
+    print(f"study process CPU {min(cpu):.2f} s = {100 * min(cpu) / h:.2f}% of the by-hand wall time")
     print(f"--jobs 2 / --jobs 1 = {p / s:.3f} (target <= 0.6) on {os.cpu_count()} cores")
     print(f"load average (1, 5, 15 min) before {load_before}, after {load_after}")
 
