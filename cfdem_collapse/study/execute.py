@@ -99,6 +99,9 @@ def states(study: Study) -> list[MemberState]:
         if s.state is State.INTERRUPTED and claim.get("executor") == "slurm":
             how = finals.get(claim_key(claim), "state unknown: Slurm accounting is off")
             s = MemberState(s.member, s.state, f"Slurm job {claim['job']} ended ({how}); {s.note}")
+        elif s.state is State.PENDING and claim.get("executor") == "slurm" and claim_key(claim) not in alive:
+            output = slurm.task_output(study.path, claim["job"])
+            s = MemberState(s.member, s.state, f"Slurm job {claim['job']} ended before the run started; see {output}")
         out.append(s)
     return out
 

@@ -42,6 +42,11 @@ class SlurmOptions:
     account: str | None = None
 
 
+def task_output(study: Path, job: str = "%A_%a") -> Path:
+    """An array task's own output file (<job>_<task>.out; the default is sbatch's pattern for it)."""
+    return study / "logs" / "slurm" / f"{job}.out"
+
+
 def _tool(name: str) -> str:
     exe = shutil.which(name)
     if exe is None:
@@ -66,7 +71,7 @@ def array_script(study: Path, name: str, tasks: list[Task], options: SlurmOption
         f"#SBATCH --ntasks={ranks.pop()}",
         "#SBATCH --cpus-per-task=1",
         f"#SBATCH --chdir={shlex.quote(str(study))}",
-        f"#SBATCH --output={shlex.quote(str(study / 'logs' / 'slurm' / '%A_%a.out'))}",
+        f"#SBATCH --output={shlex.quote(str(task_output(study)))}",
     ]
     for option in ("partition", "time", "account"):
         if (value := getattr(options, option)) is not None:
