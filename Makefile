@@ -2,14 +2,16 @@
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
-# libegl1, libegl-mesa0: pyvista's VTK renders figures off screen through EGL (no X server needed).
-APT_PACKAGES := liggghts libliggghts3 openfoam openmpi-bin libegl1 libegl-mesa0
+# libegl1, libegl-mesa0: pyvista's VTK renders figures off screen through EGL (no X server needed);
+# slurm-wlm, munge: the single-node cluster of the study tests.
+APT_PACKAGES := liggghts libliggghts3 openfoam openmpi-bin libegl1 libegl-mesa0 slurm-wlm munge
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: setup demo check test bench
 
-# Debian solvers: installed only if one of them is missing.
-.stamp-apt:
+# Debian solvers (and Slurm + munge for the study tests): installed only if one of them is missing;
+# checked again when this Makefile changes.
+.stamp-apt: Makefile
 	@if ! dpkg -s $(APT_PACKAGES) >/dev/null 2>&1; then \
 		$(SUDO) apt-get update && $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y $(APT_PACKAGES); \
 	else echo "solvers already installed: $(APT_PACKAGES)"; fi

@@ -27,6 +27,7 @@ from cfdem_collapse.scene import presets, summary
 from cfdem_collapse.scene.definition import Fluid, Particles, Scene
 from cfdem_collapse.scene.presets import Size
 from cfdem_collapse.scene.scaling import Regime
+from cfdem_collapse.study.cli import study_app
 
 out = Console(width=140)
 err = Console(stderr=True, soft_wrap=True)
@@ -57,6 +58,7 @@ class CollapseGroup(TyperGroup):
 
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, cls=CollapseGroup)
+app.add_typer(study_app, name="study")
 
 
 class OutputFormat(StrEnum):

@@ -99,3 +99,7 @@ class FluidOutputError(CollapseError, ValueError):
 
 class AnalysisError(CollapseError, ValueError):
     """A case whose output cannot be analysed (no frames, no particles)."""
+
+
+class StudyError(CollapseError, ValueError):
+    """An invalid study spec or study folder; the message names the key, the value and what is expected."""
