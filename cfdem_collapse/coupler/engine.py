@@ -44,10 +44,6 @@ from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.scene.scaling import G
 
 RESUME_ENV = "CFDEM_COLLAPSE_RESUME"
-#: Pressure-CG iterations above which the AMG hierarchy is rebuilt. In a collapse the first
-#: hierarchy keeps CG at ~17 iterations per step for the whole run (measured on IM at h_i = 10 d_p
-#: with thresholds 12, 20, 30 and never), so the solver's default of 12 only rebuilds in vain.
-AMG_REBUILD_ITERATIONS = 30
 CHECKPOINT = "../DEM/post/restart/liggghts.restartCFDEM"
 
 
@@ -153,7 +149,6 @@ def run(case: Path) -> None:
         ctx["dt"],
         Boundaries.scene_box(),
         ddt_alpha=False,
-        amg_rebuild_iterations=AMG_REBUILD_ITERATIONS,
     )
     coupler = Coupler(fluid, mesh, ctx["rho_f"], ctx["nu"], ctx["alpha_min"])
     start = 0

@@ -1,0 +1,566 @@
+"""Compiled (numba) kernels of the PISO step: matrix-free stencils on the staggered grid.
+
+Written by hand because no library assembles finite-volume stencils on a MAC grid in place: the
+box is regular, so every operator of a step is a 7-point stencil whose coefficients are computed
+where they are used, with no sparse matrix and no allocation.
+
+Layout. Cell fields are (nx, ny, nz) arrays; component c of the velocity lives on its face grid
+(`grid.face_shapes`): along a non-periodic axis c its index i is the face at x_c = i h between
+cells i - 1 and i (i = 0 and n are the boundary faces); along a periodic axis face i lies between
+cells i - 1 (mod n) and i. A `Stencil` holds, per unknown, the diagonal and the coefficients of
+the lower and upper neighbour along each axis: row P reads
+``diag[P] x[P] + sum_d (lower[d, P] x[P - e_d] + upper[d, P] x[P + e_d])`` (wrapped on periodic
+axes; a coefficient with no neighbour is 0). Its rows are per unit volume, as OpenFOAM's fvMatrix
+divided by the cell volume.
+
+Momentum control volumes (CV) of component c: along d = c their faces are the cells between two
+c-faces; along d != c they are the cell edges (c-face, d-face). `GridInfo.kinds` gives each box
+face's `boundaries.FaceKind`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba
+import numpy as np
+import scipy.sparse as sp
+
+from .boundaries import FaceKind
+
+PERIODIC, WALL, INLET, OUTLET = int(FaceKind.PERIODIC), int(FaceKind.WALL), int(FaceKind.INLET), int(FaceKind.OUTLET)
+
+#: Convection schemes (fvSchemes div(phi,U)): Gauss linear, Gauss upwind, Gauss limitedLinearV 1 (component-wise).
+LINEAR, UPWIND, LIMITED_LINEAR = 0, 1, 2
+
+
+class GridInfo(NamedTuple):
+    """What the kernels need to know of the box: cell size, physics constants and boundaries."""
+
+    h: float  #: cell edge [m]
+    dt: float  #: time step [s]
+    nu: float  #: kinematic viscosity [m^2/s]
+    periodic: np.ndarray  #: (3,) bool
+    kinds: np.ndarray  #: (3, 2) FaceKind per (axis, side)
+    velocity: np.ndarray  #: (3, 2, 3) Wall/Inlet velocity per (axis, side)
+    inlet_alpha: np.ndarray  #: (3, 2) voidfraction on inlet faces (1 elsewhere)
+    outlet_p: np.ndarray  #: (3, 2) fixed kinematic pressure on outlet faces (0 elsewhere)
+
+
+class Stencil(NamedTuple):
+    """A 7-point operator on one grid (see the module docstring)."""
+
+    diag: np.ndarray  #: (n0, n1, n2)
+    lower: np.ndarray  #: (3, n0, n1, n2) coefficient of the neighbour at P - e_d
+    upper: np.ndarray  #: (3, n0, n1, n2) coefficient of the neighbour at P + e_d
+    periodic: np.ndarray  #: (3,) bool, the wrap of each axis
+
+
+def new_stencil(shape: tuple[int, ...], periodic: np.ndarray) -> Stencil:
+    """A zero `Stencil` on a grid of `shape`."""
+    return Stencil(np.zeros(shape), np.zeros((3, *shape)), np.zeros((3, *shape)), periodic.copy())
+
+
+# ---------------------------------------------------------------------------------------------- indexing
+@numba.njit(cache=True, inline="always")
+def _with(P, d, v):
+    """The index tuple P with its component d replaced by v."""
+    if d == 0:
+        return (v, P[1], P[2])
+    if d == 1:
+        return (P[0], v, P[2])
+    return (P[0], P[1], v)
+
+
+@numba.njit(cache=True, inline="always")
+def _face_cells(i, n, periodic):
+    """The two cells (along an axis of n cells) whose mean gives face i: zero gradient at the ends."""
+    if periodic:
+        return (i - 1) % n, i % n
+    if i <= 0:
+        return 0, 0
+    if i >= n:
+        return n - 1, n - 1
+    return i - 1, i
+
+
+@numba.njit(cache=True, inline="always")
+def _at_face(x, Q, ax, i, n, periodic):
+    """Cell-like array x interpolated to face i along ax (other indices from Q)."""
+    a, b = _face_cells(i, n, periodic)
+    return 0.5 * (x[_with(Q, ax, a)] + x[_with(Q, ax, b)])
+
+
+@numba.njit(cache=True)
+def cells_to_faces(x, ax, periodic, out):
+    """out = x interpolated to the faces normal to ax (linear; zero gradient at non-periodic ends)."""
+    n = x.shape[ax]
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            for k in range(out.shape[2]):
+                P = (i, j, k)
+                out[P] = _at_face(x, P, ax, P[ax], n, periodic)
+
+
+# ---------------------------------------------------------------------------------------------- stencils
+@numba.njit(cache=True, inline="always")
+def _neighbour_sum(S, x, P):
+    """sum_d lower[d, P] x[P - e_d] + upper[d, P] x[P + e_d] (wrapped on periodic axes)."""
+    s = 0.0
+    for d in range(3):
+        n = x.shape[d]
+        i = P[d]
+        if i > 0:
+            s += S.lower[d][P] * x[_with(P, d, i - 1)]
+        elif S.periodic[d]:
+            s += S.lower[d][P] * x[_with(P, d, n - 1)]
+        if i < n - 1:
+            s += S.upper[d][P] * x[_with(P, d, i + 1)]
+        elif S.periodic[d]:
+            s += S.upper[d][P] * x[_with(P, d, 0)]
+    return s
+
+
+@numba.njit(cache=True)
+def apply_stencil(S, x, out):
+    """out = S x."""
+    n0, n1, n2 = x.shape
+    for i in range(n0):
+        for j in range(n1):
+            for k in range(n2):
+                P = (i, j, k)
+                out[P] = S.diag[P] * x[P] + _neighbour_sum(S, x, P)
+
+
+@numba.njit(cache=True)
+def off_diagonal_solve(S, b, x, out):
+    """out = (b - offdiag(S) x) / diag(S): HbyA of cfdemSolverPiso/pEqn.H (``UEqn.H()/UEqn.A()``)."""
+    n0, n1, n2 = x.shape
+    for i in range(n0):
+        for j in range(n1):
+            for k in range(n2):
+                P = (i, j, k)
+                out[P] = (b[P] - _neighbour_sum(S, x, P)) / S.diag[P]
+
+
+@numba.njit(cache=True)
+def jacobi(S, b, x, r, tol, max_sweeps):
+    """Jacobi sweeps x += (b - S x) / diag until ||b - S x||_2 < tol.
+
+    Returns the number of sweeps, or -1 if the residual fell by less than 10x in one sweep (after
+    the second) or `max_sweeps` were not enough (the caller then uses a Krylov solver).
+    """
+    n0, n1, n2 = x.shape
+    previous = np.inf
+    for sweep in range(max_sweeps + 1):
+        norm = 0.0
+        for i in range(n0):
+            for j in range(n1):
+                for k in range(n2):
+                    P = (i, j, k)
+                    ri = b[P] - S.diag[P] * x[P] - _neighbour_sum(S, x, P)
+                    r[P] = ri
+                    norm += ri * ri
+        norm = np.sqrt(norm)
+        if norm < tol:
+            return sweep
+        if sweep == max_sweeps or (sweep >= 2 and norm > 0.1 * previous):
+            return -1
+        previous = norm
+        for i in range(n0):
+            for j in range(n1):
+                for k in range(n2):
+                    x[i, j, k] += r[i, j, k] / S.diag[i, j, k]
+    return -1
+
+
+# ---------------------------------------------------------------------------------------------- momentum
+#: `add_direction`'s code for "no boundary face here" (the CV faces along a component's own axis).
+NO_BOUNDARY = -1
+
+
+@numba.njit(cache=True)
+def _limited_linear(r):
+    """OpenFOAM's limitedLinear(1) limiter psi(r) = max(min(2 r, 1), 0) (limitedLinear.H, k = 1)."""
+    return min(max(2.0 * r, 0.0), 1.0)
+
+
+@numba.njit(cache=True, inline="always")
+def _cv_face(F, gamma, u, j, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi):
+    """CV face j of line (a, b): (F, gamma, delta, ghost, boundary); see `add_direction`."""
+    m = u.shape[0]
+    if periodic:
+        jj = j % m
+        return F[jj, a, b], gamma[jj, a, b], u[jj, a, b] - u[(jj - 1) % m, a, b], 0.0, -1
+    if j == 0 and kind_lo != NO_BOUNDARY:
+        if kind_lo == OUTLET:
+            return 0.0, 0.0, u[0, a, b], 0.0, 0
+        return F[0, a, b], 2.0 * gamma[0, a, b], u[0, a, b] - ghost_lo, ghost_lo, 0
+    if j == m and kind_hi != NO_BOUNDARY:
+        if kind_hi == OUTLET:
+            return 0.0, 0.0, -u[m - 1, a, b], 0.0, 1
+        return F[m, a, b], 2.0 * gamma[m, a, b], ghost_hi - u[m - 1, a, b], ghost_hi, 1
+    delta = u[j, a, b] - u[j - 1, a, b] if 0 < j < m else 0.0
+    return F[j, a, b], gamma[j, a, b], delta, 0.0, -1
+
+
+@numba.njit(cache=True, inline="always")
+def _limiter(Fj, j, delta, inner, periodic, nf):
+    """F (U_f^limitedLinear - U_f^upwind) on face j: 0.5 psi(r) (U_down - U_up) F, r = upstream jump / jump."""
+    up = j - 1 if Fj > 0 else j + 1
+    if periodic:
+        up = up % nf
+    dj = delta[j + 1]
+    ratio = delta[up + 1] / dj if abs(dj) > 1e-300 else 0.0
+    sg = 1.0 if Fj > 0 else (-1.0 if Fj < 0 else 0.0)
+    return inner[j] * Fj * (0.5 * _limited_linear(ratio) * sg * dj)
+
+
+@numba.njit(cache=True)
+def _end_row(
+    i,
+    a,
+    b,
+    F,
+    gamma,
+    T,
+    u,
+    diag,
+    lower,
+    upper,
+    rhs,
+    delta,
+    inner,
+    periodic,
+    kind_lo,
+    kind_hi,
+    ghost_lo,
+    ghost_hi,
+    scheme,
+    h,
+):
+    """`add_direction` for a row next to a box face (the boundary-face conditions of `_cv_face`)."""
+    jl, jr = i, i + 1
+    FL, GL, _, gL, bL = _cv_face(F, gamma, u, jl, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi)
+    FR, GR, _, gR, bR = _cv_face(F, gamma, u, jr, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi)
+    if scheme == LINEAR:  # U_f = mean of the two sides; the wall value on a boundary face
+        wL = FL / h if bL == 0 else 0.5 * FL / h
+        wR = FR / h if bR == 1 else 0.5 * FR / h
+    else:  # U_f = the upstream value
+        wL = FL / h if bL == 0 else max(FL, 0.0) / h
+        wR = FR / h if bR == 1 else min(FR, 0.0) / h
+    lo = -(GL + wL)
+    hi = wR - GR
+    diag[i, a, b] += GL + GR + wL - wR
+    r = (T[jr, a, b] - T[jl, a, b]) / h
+    if bL == 0:
+        r -= lo * gL
+    else:
+        lower[i, a, b] = lo
+    if bR == 1:
+        r -= hi * gR
+    else:
+        upper[i, a, b] = hi
+    if scheme == LIMITED_LINEAR:
+        r += (
+            _limiter(FL, jl, delta, inner, periodic, F.shape[0]) - _limiter(FR, jr, delta, inner, periodic, F.shape[0])
+        ) / h
+    rhs[i, a, b] += r
+
+
+_LINES = "float64[:, :, :]"
+
+
+@numba.njit(
+    f"void({', '.join([_LINES] * 8)}, boolean, int64, int64, int64, int64, float64, float64, int64, float64)",
+    cache=True,
+)
+def add_direction(
+    F, gamma, T, u, diag, lower, upper, rhs, periodic, first, last, kind_lo, kind_hi, ghost_lo, ghost_hi, scheme, h
+):
+    """Add to the momentum rows of one component the terms of its CV faces along one axis d.
+
+    All arrays are views with axis d first. u, diag, lower, upper (the coefficients along d), rhs:
+    (m, A, B) over the unknowns. F, gamma, T over the CV faces, face j lying between unknowns j - 1
+    and j ((m + 1, A, B); (m, A, B) and wrapped if `periodic`): F the superficial flux eps U of the
+    old velocity [m/s], gamma = eps nu / h^2 [1/s], T the explicit stress flux [m/s^2]
+    (`transposed_stress`). Real CV faces are first..last; on a box face (kind_lo / kind_hi a
+    `FaceKind`, or NO_BOUNDARY) a Wall/Inlet gives u its value ghost_lo / ghost_hi half a cell
+    away (gamma doubled), an Outlet zero gradient (no flux, no diffusion).
+
+    Per unit volume (cfdemSolverPiso/UEqn.H, model A): ``sum_f F_f (U_f - u)/h`` with U_f of
+    `scheme` (LINEAR: the mean of both sides; UPWIND and LIMITED_LINEAR: the upstream value, the
+    latter plus the explicit limitedLinear(1) correction ``F (U_f^LL - U_f^up)``), and
+    ``sum_f gamma_f (u - U_nb)`` of ``-laplacian(voidfraction nuEff, U)``; ``(T_hi - T_lo)/h`` of
+    ``div(voidfraction nuEff dev2(T(grad U)))`` to the right-hand side.
+    """
+    m, A, B = u.shape
+    if periodic and m == 1:
+        return  # a single cell across a periodic axis: no flux
+    nf = F.shape[0]
+    delta = np.zeros(nf + 2)  # jump across face j at delta[j + 1]; 0 beyond the ends (no upstream face)
+    inner = np.zeros(nf)  # 1 where the limitedLinear correction applies
+    for j in range(nf):
+        inner[j] = 1.0 if periodic or first < j < last else 0.0
+    lo_end, hi_end = (0, m) if periodic else (1, m - 1)  # rows whose two faces are both inner faces
+    for a in range(A):
+        for b in range(B):
+            for j in range(nf):
+                delta[j + 1] = _cv_face(F, gamma, u, j, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi)[2]
+            for i in range(lo_end, hi_end):  # no box face: no branch on the data
+                jl = i
+                jr = i + 1 - (m if periodic and i == m - 1 else 0)
+                FL, GL, FR, GR = F[jl, a, b], gamma[jl, a, b], F[jr, a, b], gamma[jr, a, b]
+                if scheme == LINEAR:
+                    wL, wR = 0.5 * FL / h, 0.5 * FR / h
+                else:
+                    wL, wR = max(FL, 0.0) / h, min(FR, 0.0) / h
+                diag[i, a, b] += GL + GR + wL - wR
+                lower[i, a, b] = -(GL + wL)
+                upper[i, a, b] = wR - GR
+                r = (T[jr, a, b] - T[jl, a, b]) / h
+                if scheme == LIMITED_LINEAR:
+                    r += (
+                        _limiter(F[jl, a, b], jl, delta, inner, periodic, nf)
+                        - _limiter(FR, jr, delta, inner, periodic, nf)
+                    ) / h
+                rhs[i, a, b] += r
+            if lo_end == 1:
+                _end_row(
+                    0,
+                    a,
+                    b,
+                    F,
+                    gamma,
+                    T,
+                    u,
+                    diag,
+                    lower,
+                    upper,
+                    rhs,
+                    delta,
+                    inner,
+                    periodic,
+                    kind_lo,
+                    kind_hi,
+                    ghost_lo,
+                    ghost_hi,
+                    scheme,
+                    h,
+                )
+            if hi_end == m - 1:
+                _end_row(
+                    m - 1,
+                    a,
+                    b,
+                    F,
+                    gamma,
+                    T,
+                    u,
+                    diag,
+                    lower,
+                    upper,
+                    rhs,
+                    delta,
+                    inner,
+                    periodic,
+                    kind_lo,
+                    kind_hi,
+                    ghost_lo,
+                    ghost_hi,
+                    scheme,
+                    h,
+                )
+
+
+@numba.njit(cache=True)
+def subtract_pressure_gradient(c, b, eps_c, p, h, periodic, out):
+    """out = b - eps_f grad p on the c-faces (predictor right-hand side; 0 gradient on boundary faces)."""
+    n = p.shape[c]
+    n0, n1, n2 = b.shape
+    for i0 in range(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                P = (i0, i1, i2)
+                i = P[c]
+                if periodic[c]:
+                    g = (p[_with(P, c, i % n)] - p[_with(P, c, (i - 1) % n)]) / h
+                elif i == 0 or i == n:
+                    g = 0.0
+                else:
+                    g = (p[_with(P, c, i)] - p[_with(P, c, i - 1)]) / h
+                out[P] = b[P] - eps_c[P] * g
+
+
+# ---------------------------------------------------------------------------------------------- pressure
+@numba.njit(cache=True)
+def face_conductance(c, eps_c, diag_c, grid, out_rA, out_w):
+    """rA = 1/A of the momentum matrix and w = eps_f^2 rA / h^2 on the c-faces (cfdemSolverPiso/pEqn.H,
+    model A: ``laplacian(voidfractionf^2 rAUf, p)``).
+
+    Wall and inlet faces carry no pressure coupling (zeroGradient p: w = 0); an outlet face takes rA
+    of the face next to it (zeroGradient HbyA) and twice the conductance (the fixed p is half a
+    cell away).
+    """
+    h2 = grid.h * grid.h
+    n = eps_c.shape[c]
+    n0, n1, n2 = eps_c.shape
+    for i0 in range(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                P = (i0, i1, i2)
+                i = P[c]
+                out_rA[P] = 1.0 / diag_c[P]
+                out_w[P] = eps_c[P] ** 2 * out_rA[P] / h2
+                if grid.periodic[c] or 0 < i < n - 1:
+                    continue
+                side = 0 if i == 0 else 1
+                if grid.kinds[c, side] == OUTLET:
+                    inner = _with(P, c, 1 if side == 0 else n - 2)
+                    out_rA[P] = 1.0 / diag_c[inner]
+                    out_w[P] = 2.0 * eps_c[P] ** 2 * out_rA[P] / h2
+                else:
+                    out_w[P] = 0.0
+
+
+@numba.njit(cache=True)
+def outlet_zero_gradient(c, x, grid):
+    """Outlet faces of component c take the value of the face next to them (zeroGradient)."""
+    if grid.periodic[c]:
+        return
+    n = x.shape[c]
+    for side in range(2):
+        if grid.kinds[c, side] != OUTLET:
+            continue
+        i, inner = (0, 1) if side == 0 else (n - 1, n - 2)
+        for j in range(x.shape[(c + 1) % 3]):
+            for k in range(x.shape[(c + 2) % 3]):
+                P = _with(_with((0, 0, 0), (c + 1) % 3, j), (c + 2) % 3, k)
+                x[_with(P, c, i)] = x[_with(P, c, inner)]
+
+
+@numba.njit(cache=True)
+def pressure_stencil(w, periodic, reference_cell, S):
+    """S = -div(w grad .) on the cells, per unit volume, from the face conductances w[c] [1/s / m^2 ...].
+
+    Row i: sum_f w_f (p_i - p_nb); a boundary face with w > 0 (an outlet) couples to its fixed value,
+    which the right-hand side carries. With `reference_cell` (no outlet: p is defined up to a
+    constant) cell 0's diagonal is doubled, as OpenFOAM's ``pEqn.setReference(0, 0)`` adds its own
+    diagonal to it.
+    """
+    n0, n1, n2 = S.diag.shape
+    cells = (n0, n1, n2)
+    for i0 in range(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                P = (i0, i1, i2)
+                diag = 0.0
+                for d in range(3):
+                    S.lower[d][P] = 0.0
+                    S.upper[d][P] = 0.0
+                    n = cells[d]
+                    if periodic[d] and n == 1:
+                        continue
+                    i = P[d]
+                    wl = w[d][P]
+                    up = (i + 1) % n if periodic[d] else i + 1
+                    wr = w[d][_with(P, d, up)]
+                    diag += wl + wr
+                    if periodic[d] or i > 0:
+                        S.lower[d][P] = -wl
+                    if periodic[d] or i < n - 1:
+                        S.upper[d][P] = -wr
+                S.diag[P] = diag
+    if reference_cell:
+        S.diag[0, 0, 0] *= 2.0
+
+
+@numba.njit(cache=True)
+def pressure_rhs(q, ddt_eps, w, grid, out):
+    """out = -div(q) - d(eps)/dt + outlet terms: the right-hand side of pEqn for the flux q = eps_f HbyA.
+
+    pEqn.H: ``laplacian(voidfractionf^2 rAUf, p) == fvc::div(voidfractionf phiHbyA) + fvc::ddt(voidfraction)``,
+    here negated (the stencil is -laplacian). A fixed outlet pressure adds w_f p_out.
+    """
+    n0, n1, n2 = out.shape
+    cells = (n0, n1, n2)
+    h = grid.h
+    for i0 in range(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                P = (i0, i1, i2)
+                s = -ddt_eps[P]
+                for d in range(3):
+                    n = cells[d]
+                    i = P[d]
+                    up = (i + 1) % n if grid.periodic[d] else i + 1
+                    s += (q[d][P] - q[d][_with(P, d, up)]) / h
+                    if not grid.periodic[d]:
+                        if i == 0 and grid.kinds[d, 0] == OUTLET:
+                            s += w[d][P] * grid.outlet_p[d, 0]
+                        if i == n - 1 and grid.kinds[d, 1] == OUTLET:
+                            s += w[d][_with(P, d, n)] * grid.outlet_p[d, 1]
+                out[P] = s
+
+
+@numba.njit(cache=True)
+def correct_velocity(c, hbya, rA, eps_c, p, grid, out):
+    """u = HbyA - rA eps_f grad p on the c-faces (pEqn.H, model A: ``U = HbyA - rAU voidfraction fvc::grad(p)``).
+
+    No correction on wall/inlet faces; on an outlet face the gradient is taken to the fixed p half a
+    cell away.
+    """
+    h = grid.h
+    n = p.shape[c]
+    n0, n1, n2 = out.shape
+    for i0 in range(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                P = (i0, i1, i2)
+                i = P[c]
+                if grid.periodic[c]:
+                    g = (p[_with(P, c, i % n)] - p[_with(P, c, (i - 1) % n)]) / h
+                elif 0 < i < n:
+                    g = (p[_with(P, c, i)] - p[_with(P, c, i - 1)]) / h
+                elif grid.kinds[c, 0 if i == 0 else 1] == OUTLET:
+                    if i == 0:
+                        g = 2.0 * (p[_with(P, c, 0)] - grid.outlet_p[c, 0]) / h
+                    else:
+                        g = 2.0 * (grid.outlet_p[c, 1] - p[_with(P, c, n - 1)]) / h
+                else:
+                    out[P] = hbya[P]
+                    continue
+                out[P] = hbya[P] - rA[P] * eps_c[P] * g
+
+
+@numba.njit(cache=True)
+def continuity_residual(q, ddt_eps, h, periodic, out):
+    """out = d(eps)/dt + div(q) per cell, q = eps_f U the superficial face flux [1/s]."""
+    n0, n1, n2 = out.shape
+    cells = (n0, n1, n2)
+    for i0 in range(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                P = (i0, i1, i2)
+                s = ddt_eps[P]
+                for d in range(3):
+                    n = cells[d]
+                    up = (P[d] + 1) % n if periodic[d] else P[d] + 1
+                    s += (q[d][_with(P, d, up)] - q[d][P]) / h
+                out[P] = s
+
+
+def as_csr(S: Stencil) -> sp.csr_matrix:
+    """The stencil as a scipy CSR matrix over the C-ordered unknowns (for Krylov fall-backs and tests)."""
+    shape = S.diag.shape
+    index = np.arange(S.diag.size).reshape(shape)
+    rows, cols, vals = [index.ravel()], [index.ravel()], [S.diag.ravel()]
+    for d in range(3):
+        for coef, shift in ((S.lower[d], 1), (S.upper[d], -1)):
+            neighbour = np.roll(index, shift, axis=d)  # P - e_d (shift 1) or P + e_d (shift -1), wrapped
+            keep = coef != 0.0
+            rows.append(index[keep])
+            cols.append(neighbour[keep])
+            vals.append(coef[keep])
+    n = S.diag.size
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))

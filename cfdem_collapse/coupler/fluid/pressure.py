@@ -1,0 +1,317 @@
+"""The pressure equation -div(eps_f^2 rA_f grad p) = rhs: CG preconditioned by a geometric V-cycle.
+
+The operator is the 7-point `kernels.Stencil` of `kernels.pressure_stencil` (cfdemSolverPiso/
+pEqn.H, model A). Its coefficient eps_f^2 rA_f changes every step (the voidfraction and Ksl do),
+so the multigrid hierarchy is rebuilt each step; on a regular box that costs less than one
+V-cycle:
+
+* coarsening: cells are paired along every axis of at least 3 cells (i -> i // 2; an odd axis
+  ends in a single-cell aggregate), down to at most `MAX_COARSE_CELLS` cells;
+* coarse operator: rediscretisation, the conductance of a coarse face being the sum of the fine
+  conductances it covers times h / (distance of the coarse centres) (cell-centred multigrid,
+  Wesseling 1992, "An Introduction to Multigrid Methods", ch. 5; Galerkin with piecewise-constant
+  transfers would over-weight it 2x); the diagonal parts that no face carries (fixed-pressure
+  boundary faces, the reference cell) are summed over the aggregate;
+* transfers: restriction = sum over the aggregate, prolongation = injection (its transpose);
+* smoothing: `PRE_SWEEPS` forward Gauss-Seidel sweeps going down, as many backward going up, so
+  the V-cycle is a symmetric positive definite preconditioner; the coarsest level is solved by
+  its dense inverse.
+
+Written by hand: pyamg's smoothed aggregation needs a setup (~10x a V-cycle here) each time the
+matrix changes, and no library offers a matrix-free geometric multigrid for numba.
+
+CG (`pcg`) follows scipy.sparse.linalg.cg: it stops when ||r||_2 < max(atol, rtol ||b||_2).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from .kernels import Stencil, _neighbour_sum
+
+#: The coarsest level is solved directly once it has at most this many cells.
+MAX_COARSE_CELLS = 128
+#: Gauss-Seidel sweeps before (forward) and after (backward) each coarse-grid correction.
+PRE_SWEEPS = 1
+
+
+class Hierarchy(NamedTuple):
+    """Levels of the V-cycle, all levels' arrays concatenated (level l is cells offsets[l]:offsets[l+1])."""
+
+    shapes: np.ndarray  #: (levels, 3) cells per axis
+    offsets: np.ndarray  #: (levels + 1,) cell offsets
+    coarsened: np.ndarray  #: (levels, 3) bool, axis paired from level l to l + 1
+    periodic: np.ndarray  #: (3,) bool
+    diag: np.ndarray  #: stencil diagonals
+    lower: np.ndarray  #: stencil lower coefficients, 3 per cell (level l at 3 offsets[l])
+    upper: np.ndarray  #: stencil upper coefficients
+    coarsest_inverse: np.ndarray  #: (m, m) dense inverse of the coarsest level
+    x: np.ndarray  #: work: corrections per level
+    b: np.ndarray  #: work: right-hand sides per level
+
+
+def new_hierarchy(shape: tuple[int, int, int], periodic: np.ndarray) -> Hierarchy:
+    """The levels of a box of `shape` cells (coefficients are set by `rebuild`)."""
+    shapes, flags = [np.array(shape, dtype=np.int64)], []
+    while int(np.prod(shapes[-1])) > MAX_COARSE_CELLS:
+        n = shapes[-1]
+        pair = n >= 3
+        if not pair.any():
+            break
+        flags.append(pair)
+        shapes.append(np.where(pair, (n + 1) // 2, n))
+    flags.append(np.zeros(3, dtype=bool))
+    offsets = np.concatenate([[0], np.cumsum([int(np.prod(s)) for s in shapes])]).astype(np.int64)
+    total = int(offsets[-1])
+    m = int(np.prod(shapes[-1]))
+    return Hierarchy(
+        np.array(shapes),
+        offsets,
+        np.array(flags),
+        periodic.copy(),
+        np.zeros(total),
+        np.zeros(3 * total),
+        np.zeros(3 * total),
+        np.zeros((m, m)),
+        np.zeros(total),
+        np.zeros(total),
+    )
+
+
+def finest(H: Hierarchy) -> Stencil:
+    """The finest level's stencil, as views into the hierarchy (`kernels.pressure_stencil` fills it)."""
+    return _level(H, 0)
+
+
+@numba.njit(cache=True)
+def _level(H, lev):
+    o0, o1 = H.offsets[lev], H.offsets[lev + 1]
+    shape = (H.shapes[lev, 0], H.shapes[lev, 1], H.shapes[lev, 2])
+    shape4 = (3, shape[0], shape[1], shape[2])
+    return Stencil(
+        H.diag[o0:o1].reshape(shape),
+        H.lower[3 * o0 : 3 * o1].reshape(shape4),
+        H.upper[3 * o0 : 3 * o1].reshape(shape4),
+        H.periodic,
+    )
+
+
+@numba.njit(cache=True)
+def _vector(H, v, lev):
+    o0, o1 = H.offsets[lev], H.offsets[lev + 1]
+    return v[o0:o1].reshape((H.shapes[lev, 0], H.shapes[lev, 1], H.shapes[lev, 2]))
+
+
+@numba.njit(cache=True, inline="always")
+def _coarse(i, d, flags):
+    return i // 2 if flags[d] else i
+
+
+@numba.njit(cache=True)
+def _width(coarse_i, n_fine, paired):
+    """Fine cells in coarse cell coarse_i along an axis of n_fine cells."""
+    return min(2, n_fine - 2 * coarse_i) if paired else 1
+
+
+@numba.njit(cache=True)
+def _coarsen(fine, coarse, flags, periodic):
+    """Rediscretised coarse stencil of `fine` (see the module docstring)."""
+    nf = fine.diag.shape
+    nc = coarse.diag.shape
+    coarse.diag[:] = 0.0
+    coarse.lower[:] = 0.0
+    coarse.upper[:] = 0.0
+    for i0 in range(nf[0]):
+        for i1 in range(nf[1]):
+            for i2 in range(nf[2]):
+                P = (i0, i1, i2)
+                Q = (_coarse(i0, 0, flags), _coarse(i1, 1, flags), _coarse(i2, 2, flags))
+                extra = fine.diag[P]
+                for d in range(3):
+                    lo, hi = fine.lower[d][P], fine.upper[d][P]
+                    extra += lo + hi
+                    paired = flags[d]
+                    coarse_i = Q[d]
+                    first = P[d] == (2 * coarse_i if paired else coarse_i)
+                    last = P[d] == (min(2 * coarse_i + 1, nf[d] - 1) if paired else coarse_i)
+                    if first and lo != 0.0:
+                        below = (coarse_i - 1) % nc[d] if periodic[d] else coarse_i - 1
+                        width = 0.5 * (_width(coarse_i, nf[d], paired) + _width(below, nf[d], paired))
+                        coarse.lower[d][Q] += lo / width if paired else lo
+                    if last and hi != 0.0:
+                        above = (coarse_i + 1) % nc[d] if periodic[d] else coarse_i + 1
+                        width = 0.5 * (_width(coarse_i, nf[d], paired) + _width(above, nf[d], paired))
+                        coarse.upper[d][Q] += hi / width if paired else hi
+                coarse.diag[Q] += extra
+    for i0 in range(nc[0]):
+        for i1 in range(nc[1]):
+            for i2 in range(nc[2]):
+                Q = (i0, i1, i2)
+                for d in range(3):
+                    coarse.diag[Q] -= coarse.lower[d][Q] + coarse.upper[d][Q]
+
+
+@numba.njit(cache=True)
+def _dense(S):
+    """The stencil as a dense matrix (C order of the cells)."""
+    n0, n1, n2 = S.diag.shape
+    m = n0 * n1 * n2
+    A = np.zeros((m, m))
+    for i0 in range(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                P = (i0, i1, i2)
+                row = (i0 * n1 + i1) * n2 + i2
+                A[row, row] += S.diag[P]
+                for d in range(3):
+                    n = S.diag.shape[d]
+                    for side, coef in ((-1, S.lower[d][P]), (1, S.upper[d][P])):
+                        if coef == 0.0:
+                            continue
+                        j = P[d] + side
+                        if S.periodic[d]:
+                            j %= n
+                        Q = (j, P[1], P[2]) if d == 0 else ((P[0], j, P[2]) if d == 1 else (P[0], P[1], j))
+                        A[row, (Q[0] * n1 + Q[1]) * n2 + Q[2]] += coef
+    return A
+
+
+@numba.njit(cache=True)
+def rebuild(H):
+    """Coarse levels and the coarsest inverse from the finest stencil (already in H)."""
+    nlev = len(H.shapes)
+    for lev in range(nlev - 1):
+        _coarsen(_level(H, lev), _level(H, lev + 1), H.coarsened[lev], H.periodic)
+    H.coarsest_inverse[:, :] = np.linalg.inv(_dense(_level(H, nlev - 1)))
+
+
+@numba.njit(cache=True)
+def _gauss_seidel(S, b, x, forward):
+    """One lexicographic Gauss-Seidel sweep on S x = b (forward, or backward: its adjoint)."""
+    n0, n1, n2 = x.shape
+    for t0 in range(n0):
+        i0 = t0 if forward else n0 - 1 - t0
+        for t1 in range(n1):
+            i1 = t1 if forward else n1 - 1 - t1
+            for t2 in range(n2):
+                i2 = t2 if forward else n2 - 1 - t2
+                P = (i0, i1, i2)
+                x[P] = (b[P] - _neighbour_sum(S, x, P)) / S.diag[P]
+
+
+@numba.njit(cache=True)
+def _vcycle(H, b, out):
+    """out = V-cycle approximation of S^-1 b (b, out: finest-level arrays)."""
+    nlev = len(H.shapes)
+    _vector(H, H.b, 0)[:] = b
+    for lev in range(nlev - 1):
+        S = _level(H, lev)
+        x, bl = _vector(H, H.x, lev), _vector(H, H.b, lev)
+        x[:] = 0.0
+        for _ in range(PRE_SWEEPS):
+            _gauss_seidel(S, bl, x, True)
+        bc = _vector(H, H.b, lev + 1)
+        bc[:] = 0.0
+        flags = H.coarsened[lev]
+        n0, n1, n2 = x.shape
+        for i0 in range(n0):
+            for i1 in range(n1):
+                for i2 in range(n2):
+                    P = (i0, i1, i2)
+                    res = bl[P] - S.diag[P] * x[P] - _neighbour_sum(S, x, P)
+                    bc[_coarse(i0, 0, flags), _coarse(i1, 1, flags), _coarse(i2, 2, flags)] += res
+    o0 = H.offsets[nlev - 1]
+    m = H.coarsest_inverse.shape[0]
+    for i in range(m):
+        s = 0.0
+        for j in range(m):
+            s += H.coarsest_inverse[i, j] * H.b[o0 + j]
+        H.x[o0 + i] = s
+    for lev in range(nlev - 2, -1, -1):
+        S = _level(H, lev)
+        x, bl, xc = _vector(H, H.x, lev), _vector(H, H.b, lev), _vector(H, H.x, lev + 1)
+        flags = H.coarsened[lev]
+        n0, n1, n2 = x.shape
+        for i0 in range(n0):
+            for i1 in range(n1):
+                for i2 in range(n2):
+                    x[i0, i1, i2] += xc[_coarse(i0, 0, flags), _coarse(i1, 1, flags), _coarse(i2, 2, flags)]
+        for _ in range(PRE_SWEEPS):
+            _gauss_seidel(S, bl, x, False)
+    out[:] = _vector(H, H.x, 0)
+
+
+@numba.njit(cache=True)
+def pcg(H, b, x, rtol, atol, maxiter, r, z, p, q):
+    """Solve S x = b (S = H's finest stencil) from the initial x; scipy's CG with the V-cycle.
+
+    r, z, p, q: work arrays shaped as b. Returns (iterations, info): info 0 converged, 1 not.
+    """
+    S = _level(H, 0)
+    bn = np.sqrt(np.sum(b * b))
+    if bn == 0.0:
+        x[:] = 0.0
+        return 0, 0
+    tol = max(atol, rtol * bn)
+    n0, n1, n2 = b.shape
+    for i0 in range(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                P = (i0, i1, i2)
+                r[P] = b[P] - S.diag[P] * x[P] - _neighbour_sum(S, x, P)
+    rho_prev = 1.0
+    for it in range(maxiter):
+        if np.sqrt(np.sum(r * r)) < tol:
+            return it, 0
+        _vcycle(H, r, z)
+        rho = np.sum(r * z)
+        if it == 0:
+            p[:] = z
+        else:
+            beta = rho / rho_prev
+            for i0 in range(n0):
+                for i1 in range(n1):
+                    for i2 in range(n2):
+                        p[i0, i1, i2] = z[i0, i1, i2] + beta * p[i0, i1, i2]
+        pq = 0.0
+        for i0 in range(n0):
+            for i1 in range(n1):
+                for i2 in range(n2):
+                    P = (i0, i1, i2)
+                    v = S.diag[P] * p[P] + _neighbour_sum(S, p, P)
+                    q[P] = v
+                    pq += p[P] * v
+        a = rho / pq
+        for i0 in range(n0):
+            for i1 in range(n1):
+                for i2 in range(n2):
+                    x[i0, i1, i2] += a * p[i0, i1, i2]
+                    r[i0, i1, i2] -= a * q[i0, i1, i2]
+        rho_prev = rho
+    return maxiter, 1
+
+
+class PressureSolver:
+    """`pcg` with its hierarchy and work arrays allocated once for a box of `shape` cells."""
+
+    def __init__(self, shape: tuple[int, int, int], periodic: np.ndarray) -> None:
+        self.hierarchy = new_hierarchy(shape, periodic)
+        self.stencil = finest(self.hierarchy)
+        self._work = tuple(np.zeros(shape) for _ in range(4))
+
+    def set_operator(self) -> None:
+        """Rebuild the coarse levels after `self.stencil` changed."""
+        rebuild(self.hierarchy)
+
+    def solve(self, b: np.ndarray, x: np.ndarray, rtol: float, atol: float, maxiter: int = 1000) -> int:
+        """Solve `self.stencil` x = b in place from the initial x; returns the CG iterations.
+
+        Raises RuntimeError if CG does not converge in `maxiter` iterations.
+        """
+        it, info = pcg(self.hierarchy, b, x, rtol, atol, maxiter, *self._work)
+        if info != 0:
+            raise RuntimeError(f"pressure CG did not reach rtol={rtol:g}, atol={atol:g} in {maxiter} iterations")
+        return int(it)
