@@ -1,15 +1,17 @@
-"""Cost of one `FluidSolver.step` with coupled-like input (single-threaded BLAS).
+"""Cost of one `FluidSolver.step` with coupled-like input (single-threaded BLAS): the matrix-free solver
+against the assembled-matrix reference (tests/coupler/csr_reference_fluid.py, the solver before issue 7:
+scipy CSR operators, pyamg smoothed-aggregation-preconditioned CG), in the same run.
 
-Meshes 25x14x5 (1750 cells, h = 12 mm) and 75x40x5 (15000 cells, h = 4 mm) of the collapse scene
-(closed box, periodic z; ``ddt_alpha=False`` and the other settings of the coupler's engine),
-dt = 9.85e-6 s, nu = 1e-6 m^2/s, rho = 1000 kg/m^3. Coupled-like fields: a packed column
-(alpha in [0.4, 1], Ksl up to 1e5 kg m^-3 s^-1, Us ~ 0.1 m/s) that drifts a little every step,
-as alpha, Ksl and Us do between coupling steps. Prints ms/step (median over repeats).
+Meshes 25x14x5 (1750 cells, h = 12 mm, h_i = 10 d_p) and 75x40x5 (15000 cells, h = 4 mm, the paper's
+IM mesh) of the collapse scene (closed box, periodic z; ``ddt_alpha=False`` and the other settings of
+the coupler's engine), dt = 9.85e-6 s, nu = 1e-6 m^2/s, rho = 1000 kg/m^3. Coupled-like fields: a
+packed column (alpha in [0.4, 1], Ksl up to 1e5 kg m^-3 s^-1, Us ~ 0.1 m/s) that drifts a little every
+step, as alpha, Ksl and Us do between coupling steps. Prints ms/step (median over the steps after the
+first 5) as wall time and as CPU time of this process (the machine may be shared: CPU time is what
+the step costs), the new solver's split (momentum predictor / pressure solves / the rest of the
+correctors), the CG iterations per corrector, and the largest differences of U and p between the two.
 
-    .venv/bin/python benchmarks/bench_fluid_step.py [--steps 200] [--ref OTHER_fluid.py]
-
-``--ref`` loads another version of fluid.py (e.g. ``git show HEAD:cfdem_collapse/coupler/fluid.py
-> /tmp/fluid_ref.py``), times it on the same input and prints the largest differences of U and p.
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_fluid_step.py [--steps 200]
 """
 
 from __future__ import annotations
@@ -21,25 +23,20 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import argparse
-import importlib.util
 import statistics
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from cfdem_collapse.coupler import fluid as fluid_mod
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the tests package, for the reference solver
+
+from cfdem_collapse.coupler import fluid as fluid_mod  # noqa: E402
+from tests.coupler import csr_reference_fluid as reference_mod  # noqa: E402
 
 MESHES = [(25, 14, 5), (75, 40, 5)]
 DT, NU, RHO, L = 9.85e-6, 1e-6, 1000.0, 0.3
-
-
-def load(path: str):
-    spec = importlib.util.spec_from_file_location("fluid_ref", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["fluid_ref"] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def inputs(shape, n_steps: int, seed: int = 0):
@@ -64,45 +61,51 @@ def inputs(shape, n_steps: int, seed: int = 0):
 
 
 def run(mod, shape, n_steps: int):
+    """(solver, last report, wall times, CPU times, reports) of n_steps steps."""
     h, steps = inputs(shape, n_steps)
     solver = mod.FluidSolver(shape, h, NU, RHO, DT, mod.Boundaries.scene_box(), ddt_alpha=False)
-    times = []
+    wall, cpu, reports = [], [], []
     for a, a0, k, us in steps:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         rep = solver.step(a, a0, k, us)
-        times.append(time.perf_counter() - t0)
-    return solver, rep, times
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+        reports.append(rep)
+    return solver, rep, wall, cpu, reports
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=200)
-    ap.add_argument("--ref", help="another fluid.py to time and compare against")
     args = ap.parse_args()
-    mods = [("current", fluid_mod)] + ([("ref", load(args.ref))] if args.ref else [])
     for shape in MESHES:
         res = {}
-        for name, mod in mods:
-            solver, rep, times = run(mod, shape, args.steps)
-            warm = times[5:]
-            res[name] = solver
+        for name, mod in (("matrix-free", fluid_mod), ("reference", reference_mod)):
+            solver, rep, wall, cpu, reports = run(mod, shape, args.steps)
+            res[name] = (solver, statistics.median(wall[5:]), statistics.median(cpu[5:]))
             print(
-                f"{name:8s} {shape[0]}x{shape[1]}x{shape[2]} ({np.prod(shape)} cells): "
-                f"median {statistics.median(warm) * 1e3:.2f} ms/step, mean {statistics.mean(warm) * 1e3:.2f}, "
-                f"first {times[0] * 1e3:.1f} ms; p it {rep.pressure_iterations}, U it {rep.momentum_iterations}, "
-                f"continuity {rep.continuity_error:.2e}, CFL {rep.max_cfl:.2e}",
+                f"{name:11s} {shape[0]}x{shape[1]}x{shape[2]} ({np.prod(shape)} cells): "
+                f"wall {res[name][1] * 1e3:.2f} ms/step, CPU {res[name][2] * 1e3:.2f} ms/step, "
+                f"first step {wall[0] * 1e3:.0f} ms; p it {rep.pressure_iterations}, U it {rep.momentum_iterations}, "
+                f"continuity {rep.continuity_error:.2e}",
                 flush=True,
             )
-        if "ref" in res:
-            a, b = res["current"], res["ref"]
-            du = max(np.abs(a.uf[c] - b.uf[c]).max() for c in range(3))
-            umax = max(np.abs(b.uf[c]).max() for c in range(3))
-            dp = np.abs(a.p - b.p).max()
-            print(
-                f"    after {args.steps} steps: max|dU| {du:.2e} (max|U| {umax:.2e}), "
-                f"max|dp| {dp:.2e} (max|p| {np.abs(b.p).max():.2e})"
-            )
+            if name == "matrix-free":
+                split = [statistics.median(getattr(r, f) for r in reports[5:]) * 1e3 for f in SPLIT]
+                print(
+                    "            wall split: " + ", ".join(f"{f} {t:.2f} ms" for f, t in zip(SPLIT, split, strict=True))
+                )
+        (a, wa, ca), (b, wb, cb) = res["matrix-free"], res["reference"]
+        du = max(np.abs(a.uf[c] - b.uf[c]).max() for c in range(3))
+        umax = max(np.abs(b.uf[c]).max() for c in range(3))
+        dp = np.abs(a.p - b.p).max()
+        print(
+            f"    reference / matrix-free: wall {wb / wa:.2f}x, CPU {cb / ca:.2f}x; after {args.steps} steps "
+            f"max|dU| {du:.2e} (max|U| {umax:.2e}), max|dp| {dp:.2e} (max|p| {np.abs(b.p).max():.2e})"
+        )
 
+
+SPLIT = ("momentum_time", "pressure_time", "corrector_time")
 
 if __name__ == "__main__":
     main()

@@ -1,4 +1,9 @@
-"""Fluid half of the built-in CFD-DEM coupler: volume-averaged incompressible flow, CFDEM model A.
+"""Reference: the fluid solver before issue 7, every operator an assembled scipy CSR matrix.
+
+Kept as the oracle of tests/coupler/test_fluid_operators.py (the matrix-free stencils of
+cfdem_collapse.coupler.fluid must equal these matrices) and as the baseline of
+benchmarks/bench_fluid_step.py. Its boundary conditions and StepReport are the package's; grad_p,
+div_tau and the OpenFOAM output were dropped. The original docstring follows.
 
 What is solved
 --------------
@@ -52,9 +57,10 @@ One time step (PISO, facts 1.3), for each component c on its own face grid:
 Pressure: SPD 7-point matrix solved by CG (scipy's algorithm and stopping rule, compiled with
 numba) preconditioned with a smoothed-aggregation V-cycle (pyamg hierarchy; forward Gauss-Seidel
 down, backward up, dense coarsest solve). The hierarchy is rebuilt only when CG needs more than
-``amg_rebuild_iterations`` iterations; the finest level always uses the current matrix (alpha/Ksl change every coupled step but slowly). Each corrector
-starts from its own pressure of the last steps, extrapolated. Without any Outlet (closed or
-periodic box) the pressure is fixed by doubling the diagonal of cell 0 (OpenFOAM's setReference),
+``amg_rebuild_iterations`` iterations; the finest level always uses the current matrix
+(alpha/Ksl change every coupled step but slowly). Each corrector starts from its own pressure
+of the last steps, extrapolated. Without any Outlet (closed or periodic box) the pressure is fixed
+by doubling the diagonal of cell 0 (OpenFOAM's setReference),
 and the mean of the right-hand side (a net d(eps)/dt no velocity field can satisfy) is removed
 and reported as `StepReport.incompatibility`. Momentum: the three components form one
 block-diagonal system solved by Jacobi sweeps to BiCGStab's tolerance rule per component
@@ -82,14 +88,18 @@ of OpenFOAM's blockMesh for one block is x fastest, then y, then z; the arrays h
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import numba
 import numpy as np
 import pyamg
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+
+from cfdem_collapse.coupler.fluid.boundaries import Boundaries, Inlet, Outlet, Wall
+from cfdem_collapse.coupler.fluid.grid import end_slab
+from cfdem_collapse.coupler.fluid.grid import to_cells as _center
+from cfdem_collapse.coupler.fluid.grid import to_faces as _interp
+from cfdem_collapse.coupler.fluid.piso import StepReport
 
 try:  # optional: BLAS level-1 calls on ~1e4-long vectors are far slower multi-threaded
     from threadpoolctl import ThreadpoolController
@@ -119,145 +129,7 @@ Vec3 = tuple[float, float, float]
 
 
 # ---------------------------------------------------------------------------------------------
-# boundary conditions
-@dataclass(frozen=True)
-class Wall:
-    """No-slip wall; ``velocity`` is the wall velocity (its normal component must be 0)."""
-
-    velocity: Vec3 = (0.0, 0.0, 0.0)
-
-
-@dataclass(frozen=True)
-class Inlet:
-    """Fixed-value velocity inlet; ``alpha`` is the voidfraction on the face (1: superficial)."""
-
-    velocity: Vec3
-    alpha: float = 1.0
-
-
-@dataclass(frozen=True)
-class Outlet:
-    """Zero-gradient velocity, fixed kinematic pressure ``p`` [m^2/s^2]."""
-
-    p: float = 0.0
-
-
-@dataclass(frozen=True)
-class Periodic:
-    """Cyclic pair (both faces of a direction)."""
-
-
-BC = Wall | Inlet | Outlet | Periodic
-
-#: Patch names per (direction, side), as in case_templates/CFD/system/blockMeshDict.j2.
-PATCH_NAMES = (("left", "right"), ("bottom", "top"), ("front", "back"))
-
-
-@dataclass(frozen=True)
-class Boundaries:
-    """One boundary condition per face of the box (see module docstring)."""
-
-    left: BC = Wall()
-    right: BC = Wall()
-    bottom: BC = Wall()
-    top: BC = Wall()
-    front: BC = Periodic()
-    back: BC = Periodic()
-
-    def __post_init__(self) -> None:
-        for d, (a, b) in enumerate(PATCH_NAMES):
-            pa, pb = isinstance(getattr(self, a), Periodic), isinstance(getattr(self, b), Periodic)
-            if pa != pb:
-                raise ValueError(f"{a}/{b}: Periodic must be given on both faces")
-            for side, name in enumerate((a, b)):
-                bc = getattr(self, name)
-                if isinstance(bc, Wall) and bc.velocity[d] != 0.0:
-                    raise ValueError(f"{name}: wall velocity must be tangential")
-                if isinstance(bc, Inlet) and not 0.0 < bc.alpha <= 1.0:
-                    raise ValueError(f"{name}: inlet alpha must be in (0, 1]")
-
-    def face(self, d: int, side: int) -> BC:
-        return getattr(self, PATCH_NAMES[d][side])
-
-    def periodic(self, d: int) -> bool:
-        return isinstance(self.face(d, 0), Periodic)
-
-    @classmethod
-    def scene_box(cls) -> Boundaries:
-        """The collapse scene: walls x = 0, L and y = 0, H; periodic z."""
-        return cls()
-
-    @classmethod
-    def bed_inflow(cls, u_superficial: float, p_out: float = 0.0, periodic_x: bool = False) -> Boundaries:
-        """Superficial inflow +y through the bottom, outlet (p = p_out) at the top; walls or periodic x."""
-        side: BC = Periodic() if periodic_x else Wall()
-        return cls(left=side, right=side, bottom=Inlet((0.0, u_superficial, 0.0)), top=Outlet(p_out))
-
-    @classmethod
-    def channel(cls) -> Boundaries:
-        """Plane channel between walls y = 0, H; periodic x and z (drive it with f_expl)."""
-        return cls(left=Periodic(), right=Periodic())
-
-
-@dataclass
-class StepReport:
-    """Diagnostics of one `FluidSolver.step`."""
-
-    #: sum |d eps/dt + div(eps U)| V_c / V_total [1/s] of the continuity equation as solved (with
-    #: ``ddt_alpha=False`` the d eps/dt term is 0, as cfdemSolverPiso's default; facts 1.3 step 4)
-    continuity_error: float
-    continuity_net: float  #: the same, signed: sum (...) V_c / V_total [1/s]
-    #: sum |(alpha - alpha_old)/dt + div(eps U)| V_c / V_total [1/s] whatever ``ddt_alpha`` is
-    continuity_error_full: float = 0.0
-    pressure_iterations: list[int] = field(default_factory=list)  #: CG iterations per corrector
-    momentum_iterations: list[int] = field(default_factory=list)  #: BiCGStab iterations per component
-    max_cfl: float = 0.0  #: max |U_face| dt / h
-    amg_rebuilt: bool = False
-    wall_time: float = 0.0
-    incompatibility: float = 0.0  #: mean of the removed pressure-RHS part (closed boxes only) [1/s]
-
-
-# ---------------------------------------------------------------------------------------------
 # array helpers (axis `ax`; `per` = periodic along it)
-def _mv(x: np.ndarray, ax: int) -> np.ndarray:
-    return np.moveaxis(x, ax, 0)
-
-
-def _interp(x: np.ndarray, ax: int, per: bool) -> np.ndarray:
-    """Cell-like positions -> face-like positions (linear; zero-gradient at the ends)."""
-    y = _mv(x, ax)
-    if per:
-        z = 0.5 * (y + np.roll(y, 1, axis=0))
-    else:
-        z = np.concatenate([y[:1], 0.5 * (y[1:] + y[:-1]), y[-1:]], axis=0)
-    return np.moveaxis(z, 0, ax)
-
-
-def _center(x: np.ndarray, ax: int, per: bool) -> np.ndarray:
-    """Face-like positions -> cell-like positions (mean of the two faces)."""
-    y = _mv(x, ax)
-    z = 0.5 * (y + np.roll(y, -1, axis=0)) if per else 0.5 * (y[1:] + y[:-1])
-    return np.moveaxis(z, 0, ax)
-
-
-def _dface(x: np.ndarray, ax: int, per: bool) -> np.ndarray:
-    """Differences cell-like -> face-like (right minus left); 0 on non-periodic end faces."""
-    y = _mv(x, ax)
-    if per:
-        z = y - np.roll(y, 1, axis=0)
-    else:
-        zero = np.zeros_like(y[:1])
-        z = np.concatenate([zero, y[1:] - y[:-1], zero], axis=0)
-    return np.moveaxis(z, 0, ax)
-
-
-def _dcell(x: np.ndarray, ax: int, per: bool) -> np.ndarray:
-    """Differences face-like -> cell-like (right face minus left face)."""
-    y = _mv(x, ax)
-    z = np.roll(y, -1, axis=0) - y if per else y[1:] - y[:-1]
-    return np.moveaxis(z, 0, ax)
-
-
 def _d1(n: int, face_like: bool, per: bool) -> sp.csr_matrix:
     """1-D difference operator (rows: control-volume faces, columns: points).
 
@@ -296,13 +168,11 @@ def _along(d: int, op: sp.spmatrix, sizes: tuple[int, ...]) -> sp.csr_matrix:
 
 def _take_end(x: np.ndarray, ax: int, side: int) -> tuple:
     """Index tuple of the first (side 0) or last (side 1) slab of x along ax."""
-    idx: list = [slice(None)] * x.ndim
-    idx[ax] = 0 if side == 0 else x.shape[ax] - 1
-    return tuple(idx)
+    return end_slab(x.ndim, x.shape[ax], ax, side)
 
 
 def _op1(kind: str, n: int, per: bool) -> sp.csr_matrix:
-    """1-D interpolation/difference operators matching `_interp`, `_center`, `_dface`, `_dcell`."""
+    """1-D interpolation/difference operators matching grid.to_faces, to_cells, difference_to_faces/_cells."""
     i = np.arange(n)
     if kind == "dcell":
         return _d1(n, True, per)
@@ -1059,7 +929,6 @@ class FluidSolver:
             p, it, rebuilt = self._psolver.solve(self._ppat, pdata, rhs_p, p, self.p_rtol, self.p_atol)
             new.append(p)
             report.pressure_iterations.append(it)
-            report.amg_rebuilt |= rebuilt
             gradp = self._Dp @ p
             if self._gpb is not None:
                 gradp += self._gpb
@@ -1137,181 +1006,3 @@ class FluidSolver:
                 its[c] = count[0]
         report.momentum_iterations.extend(int(i) for i in its)
         return x
-
-    # ---------------------------------------------------------------- coupling fields
-    def _cell_bvalues(self, x: np.ndarray, d: int, kind: str) -> tuple[np.ndarray, np.ndarray]:
-        """Boundary-face values of cell field x along d (for Gauss-linear gradients)."""
-        lo, hi = x[_take_end(x, d, 0)], x[_take_end(x, d, 1)]
-        out = []
-        for s, inner in ((0, lo), (1, hi)):
-            bc = self.bc.face(d, s)
-            if kind == "p" and isinstance(bc, Outlet):
-                out.append(np.full_like(inner, bc.p))
-            else:
-                out.append(inner)
-        return out[0], out[1]
-
-    def grad_p(self, walls: str = "zeroGradient") -> np.ndarray:
-        """Gauss-linear cell gradient of the kinematic pressure, (nx, ny, nz, 3) [m/s^2].
-
-        gradPForce (facts 2.3): F = -V_p * rho * grad_p (model A).
-        ``walls="zeroGradient"`` is OpenFOAM's fvc::grad with cfdemSolverPiso's zeroGradient p on
-        walls/inlets (the boundary face takes the cell value, which halves the gradient in the
-        wall-adjacent cells); ``"extrapolate"`` gives wall-adjacent cells the gradient of their
-        interior face instead (what the fluid momentum there actually sees).
-        """
-        if walls not in ("zeroGradient", "extrapolate"):
-            raise ValueError(walls)
-        out = np.zeros(self.N + (3,))
-        for d in range(3):
-            if self.per[d]:
-                pf = _interp(self.p, d, True)  # face i between cells i-1, i
-                out[..., d] = _dcell(pf, d, True) / self.h
-            else:
-                pf = _interp(self.p, d, False)
-                lo, hi = self._cell_bvalues(self.p, d, "p")
-                pf[_take_end(pf, d, 0)] = lo
-                pf[_take_end(pf, d, 1)] = hi
-                g = _dcell(pf, d, False) / self.h
-                if walls == "extrapolate":
-                    gf = _dface(self.p, d, False) / self.h  # interior face gradients
-                    for s in (0, 1):
-                        if not isinstance(self.bc.face(d, s), Outlet):
-                            ix = _take_end(g, d, s)
-                            g[ix] = gf[self._inner_index(d, s)]
-                out[..., d] = g
-        return out
-
-    def div_tau(self) -> np.ndarray:
-        """div(tau) at cell centres, tau = rho nu [grad U + dev(T(grad U))], (nx, ny, nz, 3) [N/m^3].
-
-        viscForce (facts 2.3): F = V_p * div_tau. Computed as rho nu [lap U + (2/3) grad(div U)]
-        with the MAC divergence and wall/inlet values as Dirichlet data.
-        """
-        N, per, h = self.N, self.per, self.h
-        U = self.u
-        lap = np.zeros(N + (3,))
-        for c in range(3):
-            for d in range(3):
-                x = U[..., c]
-                y = _mv(x, d)
-                if per[d]:
-                    lo, hi = np.roll(y, 1, axis=0), np.roll(y, -1, axis=0)
-                else:
-                    gl, gh = y[:1].copy(), y[-1:].copy()  # zero-gradient ghosts (outlet)
-                    for s, ghost in ((0, gl), (1, gh)):
-                        bc = self.bc.face(d, s)
-                        inner = y[:1] if s == 0 else y[-1:]
-                        if isinstance(bc, (Wall, Inlet)):
-                            ghost[...] = 2.0 * bc.velocity[c] - inner
-                    lo = np.concatenate([gl, y[:-1]], axis=0)
-                    hi = np.concatenate([y[1:], gh], axis=0)
-                lap[..., c] += np.moveaxis(lo + hi - 2.0 * y, 0, d) / h**2
-        divu = sum(_dcell(self.uf[d], d, per[d]) for d in range(3)) / h
-        gdiv = np.zeros(N + (3,))
-        for d in range(3):
-            gdiv[..., d] = _dcell(_interp(divu, d, per[d]), d, per[d]) / h
-        return self.rho * self.nu * (lap + (2.0 / 3.0) * gdiv)
-
-    # ---------------------------------------------------------------- OpenFOAM output
-    def write_openfoam(self, time_dir: Path | str, write_rho: bool = True) -> list[Path]:
-        """Write U, p, voidfraction, Us, Ksl (and rho) as OpenFOAM ASCII volFields into time_dir.
-
-        Cells are listed in blockMesh order (x fastest, then y, then z); boundaryField entries
-        follow the `Boundaries` (patch names left/right/bottom/top/front/back). p is kinematic
-        ([0 2 -2], as cfdemSolverPiso, facts 1.5).
-        """
-        time_dir = Path(time_dir)
-        time_dir.mkdir(parents=True, exist_ok=True)
-        U = self.u
-        fields = [
-            ("U", "volVectorField", "[0 1 -1 0 0 0 0]", U),
-            ("p", "volScalarField", "[0 2 -2 0 0 0 0]", self.p),
-            ("voidfraction", "volScalarField", "[0 0 0 0 0 0 0]", self.alpha),
-            ("Us", "volVectorField", "[0 1 -1 0 0 0 0]", self.us),
-            ("Ksl", "volScalarField", "[1 -3 -1 0 0 0 0]", self.ksl),
-        ]
-        if write_rho:
-            fields.append(("rho", "volScalarField", "[1 -3 0 0 0 0 0]", np.full(self.N, self.rho)))
-        written = []
-        for name, cls, dims, data in fields:
-            path = time_dir / name
-            path.write_text(self._foam_field_text(name, cls, dims, np.asarray(data), time_dir.name))
-            written.append(path)
-        return written
-
-    def _foam_field_text(self, name: str, cls: str, dims: str, data: np.ndarray, location: str) -> str:
-        vector = cls == "volVectorField"
-        n = self.n_cells
-        if vector:
-            flat = data.reshape(self.N + (3,)).transpose(2, 1, 0, 3).reshape(n, 3)  # x fastest
-            body = "\n".join(f"({a:.10g} {b:.10g} {c:.10g})" for a, b, c in flat)
-            internal = f"nonuniform List<vector>\n{n}\n(\n{body}\n)\n"
-        else:
-            flat = data.reshape(self.N).transpose(2, 1, 0).reshape(n)
-            body = "\n".join(f"{v:.10g}" for v in flat)
-            internal = f"nonuniform List<scalar>\n{n}\n(\n{body}\n)\n"
-        lines = []
-        for d in range(3):
-            for s in (0, 1):
-                patch = PATCH_NAMES[d][s]
-                lines.append(f"    {patch}\n    {{\n{self._patch_entry(name, vector, self.bc.face(d, s))}    }}")
-        return (
-            "FoamFile\n{\n    version     2.0;\n    format      ascii;\n"
-            f'    class       {cls};\n    location    "{location}";\n    object      {name};\n}}\n'
-            "// written by cfdem_collapse.coupler.fluid\n\n"
-            f"dimensions      {dims};\n\ninternalField   {internal};\n\nboundaryField\n{{\n"
-            + "\n".join(lines)
-            + "\n}\n"
-        )
-
-    def _patch_entry(self, name: str, vector: bool, bc: BC) -> str:
-        ind = "        "
-        if isinstance(bc, Periodic):
-            return f"{ind}type            cyclic;\n"
-        if name == "U":
-            if isinstance(bc, (Wall, Inlet)):
-                v = bc.velocity
-                return f"{ind}type            fixedValue;\n{ind}value           uniform ({v[0]:.10g} {v[1]:.10g} {v[2]:.10g});\n"
-            return f"{ind}type            zeroGradient;\n"
-        if name == "p" and isinstance(bc, Outlet):
-            return f"{ind}type            fixedValue;\n{ind}value           uniform {bc.p:.10g};\n"
-        if name == "voidfraction" and isinstance(bc, Inlet):
-            return f"{ind}type            fixedValue;\n{ind}value           uniform {bc.alpha:.10g};\n"
-        return f"{ind}type            zeroGradient;\n"
-
-
-def blockmesh_dict(shape: tuple[int, int, int], h: float, boundaries: Boundaries | None = None) -> str:
-    """system/blockMeshDict for the solver's box (one block; patch types from `boundaries`)."""
-    bc = boundaries or Boundaries()
-    nx, ny, nz = shape
-    L, H, W = nx * h, ny * h, nz * h
-    verts = [(0, 0, 0), (L, 0, 0), (L, H, 0), (0, H, 0), (0, 0, W), (L, 0, W), (L, H, W), (0, H, W)]
-    faces = {
-        "left": "(0 4 7 3)",
-        "right": "(2 6 5 1)",
-        "bottom": "(1 5 4 0)",
-        "top": "(3 7 6 2)",
-        "front": "(0 3 2 1)",
-        "back": "(4 5 6 7)",
-    }
-    parts = []
-    for d in range(3):
-        for s in (0, 1):
-            name = PATCH_NAMES[d][s]
-            kind = bc.face(d, s)
-            if isinstance(kind, Periodic):
-                extra = f"        type cyclic;\n        neighbourPatch {PATCH_NAMES[d][1 - s]};\n"
-            elif isinstance(kind, Wall):
-                extra = "        type wall;\n"
-            else:
-                extra = "        type patch;\n"
-            parts.append(f"    {name}\n    {{\n{extra}        faces ({faces[name]});\n    }}")
-    vtxt = "\n".join(f"    ({x:.12g} {y:.12g} {z:.12g})" for x, y, z in verts)
-    return (
-        "FoamFile\n{\n    version     2.0;\n    format      ascii;\n    class       dictionary;\n"
-        "    object      blockMeshDict;\n}\n\n"
-        f"vertices\n(\n{vtxt}\n);\n\n"
-        f"blocks\n(\n    hex (0 1 2 3 4 5 6 7) ({nx} {ny} {nz}) simpleGrading (1 1 1)\n);\n\n"
-        "edges\n(\n);\n\nboundary\n(\n" + "\n".join(parts) + "\n);\n\nmergePatchPairs\n(\n);\n"
-    )

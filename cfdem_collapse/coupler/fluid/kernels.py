@@ -54,11 +54,13 @@ class Stencil(NamedTuple):
     lower: np.ndarray  #: (3, n0, n1, n2) coefficient of the neighbour at P - e_d
     upper: np.ndarray  #: (3, n0, n1, n2) coefficient of the neighbour at P + e_d
     periodic: np.ndarray  #: (3,) bool, the wrap of each axis
+    neighbours: np.ndarray  #: `neighbour_table` of the grid
 
 
 def new_stencil(shape: tuple[int, ...], periodic: np.ndarray) -> Stencil:
     """A zero `Stencil` on a grid of `shape`."""
-    return Stencil(np.zeros(shape), np.zeros((3, *shape)), np.zeros((3, *shape)), periodic.copy())
+    table = neighbour_table(np.array(shape, dtype=np.int64), periodic)
+    return Stencil(np.zeros(shape), np.zeros((3, *shape)), np.zeros((3, *shape)), periodic.copy(), table)
 
 
 # ---------------------------------------------------------------------------------------------- indexing
@@ -103,22 +105,33 @@ def cells_to_faces(x, ax, periodic, out):
 
 
 # ---------------------------------------------------------------------------------------------- stencils
+@numba.njit(cache=True)
+def neighbour_table(shape, periodic):
+    """(3, 2, max n) indices of the lower / upper neighbour along each axis: wrapped on a periodic axis,
+    the cell itself at a non-periodic end (where a `Stencil`'s coefficient is 0)."""
+    t = np.zeros((3, 2, max(shape[0], shape[1], shape[2])), np.int64)
+    for d in range(3):
+        n = shape[d]
+        for i in range(n):
+            t[d, 0, i] = (i - 1) % n if periodic[d] else max(i - 1, 0)
+            t[d, 1, i] = (i + 1) % n if periodic[d] else min(i + 1, n - 1)
+    return t
+
+
 @numba.njit(cache=True, inline="always")
 def _neighbour_sum(S, x, P):
-    """sum_d lower[d, P] x[P - e_d] + upper[d, P] x[P + e_d] (wrapped on periodic axes)."""
-    s = 0.0
-    for d in range(3):
-        n = x.shape[d]
-        i = P[d]
-        if i > 0:
-            s += S.lower[d][P] * x[_with(P, d, i - 1)]
-        elif S.periodic[d]:
-            s += S.lower[d][P] * x[_with(P, d, n - 1)]
-        if i < n - 1:
-            s += S.upper[d][P] * x[_with(P, d, i + 1)]
-        elif S.periodic[d]:
-            s += S.upper[d][P] * x[_with(P, d, 0)]
-    return s
+    """sum_d lower[d, P] x[P - e_d] + upper[d, P] x[P + e_d] (wrapped on periodic axes); branch-free."""
+    i, j, k = P
+    t = S.neighbours
+    lo, up = S.lower, S.upper
+    return (
+        lo[0, i, j, k] * x[t[0, 0, i], j, k]
+        + up[0, i, j, k] * x[t[0, 1, i], j, k]
+        + lo[1, i, j, k] * x[i, t[1, 0, j], k]
+        + up[1, i, j, k] * x[i, t[1, 1, j], k]
+        + lo[2, i, j, k] * x[i, j, t[2, 0, k]]
+        + up[2, i, j, k] * x[i, j, t[2, 1, k]]
+    )
 
 
 @numba.njit(cache=True)
@@ -216,33 +229,11 @@ def _limiter(Fj, j, delta, inner, periodic, nf):
     return inner[j] * Fj * (0.5 * _limited_linear(ratio) * sg * dj)
 
 
-@numba.njit(cache=True)
-def _end_row(
-    i,
-    a,
-    b,
-    F,
-    gamma,
-    T,
-    u,
-    diag,
-    lower,
-    upper,
-    rhs,
-    delta,
-    inner,
-    periodic,
-    kind_lo,
-    kind_hi,
-    ghost_lo,
-    ghost_hi,
-    scheme,
-    h,
-):
-    """`add_direction` for a row next to a box face (the boundary-face conditions of `_cv_face`)."""
-    jl, jr = i, i + 1
-    FL, GL, _, gL, bL = _cv_face(F, gamma, u, jl, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi)
-    FR, GR, _, gR, bR = _cv_face(F, gamma, u, jr, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi)
+@numba.njit(cache=True, inline="always")
+def _assemble_row(i, a, b, jl, jr, face_lo, face_hi, T, diag, lower, upper, rhs, delta, inner, periodic, scheme, h):
+    """Row i of `add_direction` from its lower and upper CV faces, each (F, gamma, ghost, boundary)."""
+    FL, GL, gL, bL = face_lo
+    FR, GR, gR, bR = face_hi
     if scheme == LINEAR:  # U_f = mean of the two sides; the wall value on a boundary face
         wL = FL / h if bL == 0 else 0.5 * FL / h
         wR = FR / h if bR == 1 else 0.5 * FR / h
@@ -262,9 +253,8 @@ def _end_row(
     else:
         upper[i, a, b] = hi
     if scheme == LIMITED_LINEAR:
-        r += (
-            _limiter(FL, jl, delta, inner, periodic, F.shape[0]) - _limiter(FR, jr, delta, inner, periodic, F.shape[0])
-        ) / h
+        nf = delta.shape[0] - 2
+        r += (_limiter(FL, jl, delta, inner, periodic, nf) - _limiter(FR, jr, delta, inner, periodic, nf)) / h
     rhs[i, a, b] += r
 
 
@@ -284,7 +274,7 @@ def add_direction(
     (m, A, B) over the unknowns. F, gamma, T over the CV faces, face j lying between unknowns j - 1
     and j ((m + 1, A, B); (m, A, B) and wrapped if `periodic`): F the superficial flux eps U of the
     old velocity [m/s], gamma = eps nu / h^2 [1/s], T the explicit stress flux [m/s^2]
-    (`transposed_stress`). Real CV faces are first..last; on a box face (kind_lo / kind_hi a
+    (`piso.FluidSolver._cv_terms`). Real CV faces are first..last; on a box face (kind_lo / kind_hi a
     `FaceKind`, or NO_BOUNDARY) a Wall/Inlet gives u its value ghost_lo / ghost_hi half a cell
     away (gamma doubled), an Outlet zero gradient (no flux, no diffusion).
 
@@ -305,58 +295,36 @@ def add_direction(
     lo_end, hi_end = (0, m) if periodic else (1, m - 1)  # rows whose two faces are both inner faces
     for a in range(A):
         for b in range(B):
-            for j in range(nf):
-                delta[j + 1] = _cv_face(F, gamma, u, j, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi)[2]
-            for i in range(lo_end, hi_end):  # no box face: no branch on the data
-                jl = i
+            if periodic:
+                delta[1] = u[0, a, b] - u[m - 1, a, b]
+                for j in range(1, m):
+                    delta[j + 1] = u[j, a, b] - u[j - 1, a, b]
+            else:
+                for j in (0, m):
+                    delta[j + 1] = _cv_face(F, gamma, u, j, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi)[2]
+                for j in range(1, m):
+                    delta[j + 1] = u[j, a, b] - u[j - 1, a, b]
+            for i in range(lo_end, hi_end):  # both faces inner: read them directly
                 jr = i + 1 - (m if periodic and i == m - 1 else 0)
-                FL, GL, FR, GR = F[jl, a, b], gamma[jl, a, b], F[jr, a, b], gamma[jr, a, b]
-                if scheme == LINEAR:
-                    wL, wR = 0.5 * FL / h, 0.5 * FR / h
-                else:
-                    wL, wR = max(FL, 0.0) / h, min(FR, 0.0) / h
-                diag[i, a, b] += GL + GR + wL - wR
-                lower[i, a, b] = -(GL + wL)
-                upper[i, a, b] = wR - GR
-                r = (T[jr, a, b] - T[jl, a, b]) / h
-                if scheme == LIMITED_LINEAR:
-                    r += (
-                        _limiter(F[jl, a, b], jl, delta, inner, periodic, nf)
-                        - _limiter(FR, jr, delta, inner, periodic, nf)
-                    ) / h
-                rhs[i, a, b] += r
-            if lo_end == 1:
-                _end_row(
-                    0,
-                    a,
-                    b,
-                    F,
-                    gamma,
-                    T,
-                    u,
-                    diag,
-                    lower,
-                    upper,
-                    rhs,
-                    delta,
-                    inner,
-                    periodic,
-                    kind_lo,
-                    kind_hi,
-                    ghost_lo,
-                    ghost_hi,
-                    scheme,
-                    h,
+                face_lo = (F[i, a, b], gamma[i, a, b], 0.0, -1)
+                face_hi = (F[jr, a, b], gamma[jr, a, b], 0.0, -1)
+                _assemble_row(
+                    i, a, b, i, jr, face_lo, face_hi, T, diag, lower, upper, rhs, delta, inner, periodic, scheme, h
                 )
-            if hi_end == m - 1:
-                _end_row(
-                    m - 1,
+            if periodic:
+                continue
+            for i in (0, m - 1):  # next to a box face
+                fl = _cv_face(F, gamma, u, i, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi)
+                fh = _cv_face(F, gamma, u, i + 1, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi)
+                _assemble_row(
+                    i,
                     a,
                     b,
-                    F,
-                    gamma,
+                    i,
+                    i + 1,
+                    (fl[0], fl[1], fl[3], fl[4]),
+                    (fh[0], fh[1], fh[3], fh[4]),
                     T,
-                    u,
                     diag,
                     lower,
                     upper,
@@ -364,10 +332,6 @@ def add_direction(
                     delta,
                     inner,
                     periodic,
-                    kind_lo,
-                    kind_hi,
-                    ghost_lo,
-                    ghost_hi,
                     scheme,
                     h,
                 )

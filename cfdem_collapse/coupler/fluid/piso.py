@@ -84,7 +84,7 @@ class FluidSolver:
             raise ValueError(f"shape={shape}: must be three positive cell counts")
         self.h, self.nu, self.rho, self.dt = float(h), float(nu), float(rho), float(dt)
         self.bc = boundaries or Boundaries()
-        self.per = tuple(self.bc.periodic(d) for d in range(3))
+        self.per: tuple[bool, bool, bool] = (self.bc.periodic(0), self.bc.periodic(1), self.bc.periodic(2))
         for d in range(3):
             if not self.per[d] and self.N[d] < 2:
                 raise ValueError(f"shape={shape}: non-periodic axis {d} needs at least 2 cells")
@@ -116,6 +116,14 @@ class FluidSolver:
         #: (F, gamma, T) on the momentum CV faces of component c along d, and the cell-edge alpha
         self._cv = [[tuple(np.zeros(self._cv_shape(c, d)) for _ in range(3)) for d in range(3)] for c in range(3)]
         self._edge = [[np.zeros(self._cv_shape(c, d)) for d in range(3)] for c in range(3)]
+        #: add_direction's array arguments per (c, d): views with axis d first (built once)
+        self._direction_views = [
+            [
+                tuple(np.moveaxis(x, d, 0) for x in (*self._cv[c][d], self.uf[c], S.diag, S.lower[d], S.upper[d], b))
+                for d in range(3)
+            ]
+            for c, (S, b) in enumerate(zip(self._stencils, self._b, strict=True))
+        ]
         self._scratch = np.zeros(N)
         self._rhs_p, self._cont, self._zero = np.zeros(N), np.zeros(N), np.zeros(N)
         self._pressure = PressureSolver(N, self._grid.periodic)
@@ -168,7 +176,7 @@ class FluidSolver:
     def set_velocity(self, u_cell: np.ndarray) -> None:
         """Initialise the face velocities by interpolating a cell-centred (nx, ny, nz, 3) field."""
         for c in range(3):
-            self.uf[c] = grid.to_faces(np.asarray(u_cell, float)[..., c], c, self.per[c])
+            self.uf[c][...] = grid.to_faces(np.asarray(u_cell, float)[..., c], c, self.per[c])
         self._apply_boundary_values(self.uf)
 
     def set_boundaries(self, boundaries: Boundaries) -> None:
@@ -283,8 +291,11 @@ class FluidSolver:
             np.multiply(self._eps[c], self.uf[c], out=self._flux[c])
             kernels.cells_to_faces(alpha, c, per[c], self._alpha_face[c])
         scheme = SCHEMES[self.convection]
-        if self.transpose:
-            divergence = sum(grid.difference_to_cells(self.uf[e], e, per[e]) for e in range(3))
+        divergence = None
+        if self.transpose:  # div U^n per cell (times h)
+            divergence = np.zeros(self.N)
+            for e in range(3):
+                divergence += grid.difference_to_cells(self.uf[e], e, per[e])
         for c in range(3):
             S, b = self._stencils[c], self._b[c]
             np.divide(self._eps_old[c], self.dt, out=S.diag)
@@ -294,8 +305,7 @@ class FluidSolver:
             S.lower[...] = 0.0
             S.upper[...] = 0.0
             for d in range(3):
-                cv = self._cv_terms(c, d, alpha, divergence if self.transpose else None)
-                F, gamma, T = (np.moveaxis(x, d, 0) for x in cv)
+                self._cv_terms(c, d, alpha, divergence)
                 if d == c:  # CV faces = the cells between two c-faces: no box face
                     m = self.F[c][c]
                     first, last, kinds, ghosts = 1, m - 1, (kernels.NO_BOUNDARY,) * 2, (0.0, 0.0)
@@ -303,22 +313,8 @@ class FluidSolver:
                     first, last = 0, self.N[d]
                     kinds = (int(g.kinds[d, 0]), int(g.kinds[d, 1]))
                     ghosts = (float(g.velocity[d, 0, c]), float(g.velocity[d, 1, c]))
-                kernels.add_direction(
-                    F,
-                    gamma,
-                    T,
-                    np.moveaxis(self.uf[c], d, 0),
-                    np.moveaxis(S.diag, d, 0),
-                    np.moveaxis(S.lower[d], d, 0),
-                    np.moveaxis(S.upper[d], d, 0),
-                    np.moveaxis(b, d, 0),
-                    bool(per[d]),
-                    first,
-                    last,
-                    *kinds,
-                    *ghosts,
-                    scheme,
-                    self.h,
+                kernels.add_direction(  # type: ignore[call-arg]
+                    *self._direction_views[c][d], bool(per[d]), first, last, *kinds, *ghosts, scheme, self.h
                 )
             if not per[c]:  # boundary faces of the c-grid: identity rows, they keep u^n
                 for s in (0, 1):
@@ -497,7 +493,9 @@ class FluidSolver:
                     lo = np.concatenate([gl, y[:-1]], axis=0)
                     hi = np.concatenate([y[1:], gh], axis=0)
                 lap[..., c] += np.moveaxis(lo + hi - 2.0 * y, 0, d) / h**2
-        divu = sum(grid.difference_to_cells(self.uf[d], d, per[d]) for d in range(3)) / h
+        divu = np.zeros(N)
+        for d in range(3):
+            divu += grid.difference_to_cells(self.uf[d], d, per[d]) / h
         gdiv = np.zeros(N + (3,))
         for d in range(3):
             gdiv[..., d] = grid.difference_to_cells(grid.to_faces(divu, d, per[d]), d, per[d]) / h

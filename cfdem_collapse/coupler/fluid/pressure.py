@@ -30,12 +30,12 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from .kernels import Stencil, _neighbour_sum
+from .kernels import Stencil, _neighbour_sum, neighbour_table
 
 #: The coarsest level is solved directly once it has at most this many cells.
 MAX_COARSE_CELLS = 128
 #: Gauss-Seidel sweeps before (forward) and after (backward) each coarse-grid correction.
-PRE_SWEEPS = 1
+PRE_SWEEPS = 2
 
 
 class Hierarchy(NamedTuple):
@@ -49,6 +49,7 @@ class Hierarchy(NamedTuple):
     lower: np.ndarray  #: stencil lower coefficients, 3 per cell (level l at 3 offsets[l])
     upper: np.ndarray  #: stencil upper coefficients
     coarsest_inverse: np.ndarray  #: (m, m) dense inverse of the coarsest level
+    neighbours: np.ndarray  #: (levels, 3, 2, max n) `kernels.neighbour_table` per level
     x: np.ndarray  #: work: corrections per level
     b: np.ndarray  #: work: right-hand sides per level
 
@@ -76,9 +77,17 @@ def new_hierarchy(shape: tuple[int, int, int], periodic: np.ndarray) -> Hierarch
         np.zeros(3 * total),
         np.zeros(3 * total),
         np.zeros((m, m)),
+        np.array([_padded_table(s, periodic, int(shapes[0].max())) for s in shapes]),
         np.zeros(total),
         np.zeros(total),
     )
+
+
+def _padded_table(shape: np.ndarray, periodic: np.ndarray, n: int) -> np.ndarray:
+    table = neighbour_table(shape, periodic)
+    out = np.zeros((3, 2, n), dtype=np.int64)
+    out[..., : table.shape[2]] = table
+    return out
 
 
 def finest(H: Hierarchy) -> Stencil:
@@ -96,6 +105,7 @@ def _level(H, lev):
         H.lower[3 * o0 : 3 * o1].reshape(shape4),
         H.upper[3 * o0 : 3 * o1].reshape(shape4),
         H.periodic,
+        H.neighbours[lev],
     )
 
 
