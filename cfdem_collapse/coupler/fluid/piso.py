@@ -226,10 +226,11 @@ class FluidSolver:
         """
         t0 = time.perf_counter()
         N, dt = self.N, self.dt
-        alpha = np.ones(N) if alpha is None else np.asarray(alpha, float).reshape(N)
-        alpha_old = alpha if alpha_old is None else np.asarray(alpha_old, float).reshape(N)
-        ksl = np.zeros(N) if ksl is None else np.asarray(ksl, float).reshape(N)
-        us = np.zeros(N + (3,)) if us is None else np.asarray(us, float).reshape(N + (3,))
+        # C-ordered float64 inputs: the compiled kernels see one array type (no recompilation)
+        alpha = np.ones(N) if alpha is None else np.ascontiguousarray(alpha, float).reshape(N)
+        alpha_old = alpha if alpha_old is None else np.ascontiguousarray(alpha_old, float).reshape(N)
+        ksl = np.zeros(N) if ksl is None else np.ascontiguousarray(ksl, float).reshape(N)
+        us = np.zeros(N + (3,)) if us is None else np.ascontiguousarray(us, float).reshape(N + (3,))
         self.alpha, self.ksl, self.us = alpha, ksl, us
         if self.ddt_alpha:
             ddt_eps = np.subtract(alpha, alpha_old, out=self._scratch)
@@ -285,7 +286,7 @@ class FluidSolver:
             source *= drag  # (Ksl/rho) Us: the implicit coupling's explicit part
             if f_expl is not None:
                 f_face = self._residual[c]
-                kernels.cells_to_faces(np.asarray(f_expl, float)[..., c], c, per[c], f_face)
+                kernels.cells_to_faces(np.ascontiguousarray(f_expl, float)[..., c], c, per[c], f_face)
                 f_face /= self.rho
                 source += f_face
             np.multiply(self._eps[c], self.uf[c], out=self._flux[c])
