@@ -50,10 +50,6 @@ from cfdem_collapse.coupler.fluid import Boundaries, FluidSolver, StepReport
 from cfdem_collapse.coupler.models import BoxMesh
 from cfdem_collapse.scene.definition import Scene
 
-#: Pressure-CG iterations above which the AMG hierarchy is rebuilt. In a collapse the first
-#: hierarchy keeps CG at ~17 iterations per step for the whole run (measured on IM at h_i = 10 d_p
-#: with thresholds 12, 20, 30 and never), so the solver's default of 12 only rebuilds in vain.
-AMG_REBUILD_ITERATIONS = 30
 CHECKPOINT = paths.from_cfd(paths.CFDEM_CHECKPOINT)
 #: Where the fluid is solved on several ranks (default first): "root" (rank 0, which broadcasts u,
 #: grad p, div tau; the other ranks wait, yielding their core) or "replicated" (every rank, the same
@@ -244,7 +240,6 @@ def run(case: Path) -> None:
             ctx.dt,
             Boundaries.scene_box(),
             ddt_alpha=False,
-            amg_rebuild_iterations=AMG_REBUILD_ITERATIONS,
         )
     coupler = Coupler(fluid, mesh, ctx.rho_f, ctx.nu, ctx.alpha_min, comm, fluid_on_root=on_root)
     start = 0
