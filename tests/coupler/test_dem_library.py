@@ -182,8 +182,9 @@ def test_coupling_values_written_before_first_run_are_refused(tmp_path: Path) ->
 def test_per_atom_arrays_follow_atoms_through_sorting(tmp_path: Path) -> None:
     """Each particle relaxes to its own uf_x = 0.5 m/s * tag / n while atoms are re-sorted.
 
-    One particle per (y, z) lane, so they never touch; sort bins span 2 x 2 lanes and 4 bins in x, so the particles of a (y, z) column
-    are ordered by x, which changes as they move at different speeds (sort at every re-neighboring).
+    One particle per (y, z) lane, so they never touch; sort bins span 2 x 2 lanes and 4 bins in x, so
+    the particles of a (y, z) column are ordered by x, which changes as they move at different speeds
+    (sort at every re-neighboring).
     """
     d, rho, dt, pitch = 1e-3, 2500.0, 5e-6, 1.5e-3
     ny, nz, lx = 16, 24, 0.012

@@ -127,7 +127,8 @@ fix roof all wall/gran model hertz tangential history primitive type 1 yplane {H
 fix pts all particletemplate/sphere 15485867 atom_type 1 density constant {BED_RHO_P} radius constant {BED_D / 2}
 fix pdd all particledistribution/discrete 32452843 1 pts 1.0
 region pour block 0 {L} {BED_D} {0.9 * H} 0 {W} units box
-fix ins all insert/pack seed {seed} distributiontemplate pdd insert_every once overlapcheck yes all_in yes vel constant 0 -0.1 0 particles_in_region {n_grains} region pour
+fix ins all insert/pack seed {seed} distributiontemplate pdd insert_every once overlapcheck yes all_in yes &
+    vel constant 0 -0.1 0 particles_in_region {n_grains} region pour
 fix grav all gravity {G} vector 0 -1 0
 fix integr all nve/sphere
 run 40000
