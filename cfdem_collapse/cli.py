@@ -182,7 +182,8 @@ def run(
         Engine.AUTO
     ),
     n_procs: Annotated[
-        int | None, typer.Option("--np", min=1, help="MPI processes (DEM-only runs; CFD-DEM cases use their scene's)")
+        int | None,
+        typer.Option("--np", min=1, help="MPI ranks (liggghts, builtin; cfdem runs the scene's numerics.n_procs)"),
     ] = None,
     resume: Annotated[bool, typer.Option("--resume", help="continue an interrupted run")] = False,
     force: Annotated[bool, typer.Option("--force", help="run again; old results move to archive/")] = False,
