@@ -74,34 +74,44 @@ def _with(P, d, v):
     return (P[0], P[1], v)
 
 
-@numba.njit(cache=True, inline="always")
-def _face_cells(i, n, periodic):
-    """The two cells (along an axis of n cells) whose mean gives face i: zero gradient at the ends."""
-    if periodic:
-        return (i - 1) % n, i % n
-    if i <= 0:
-        return 0, 0
-    if i >= n:
-        return n - 1, n - 1
-    return i - 1, i
-
-
-@numba.njit(cache=True, inline="always")
-def _at_face(x, Q, ax, i, n, periodic):
-    """Cell-like array x interpolated to face i along ax (other indices from Q)."""
-    a, b = _face_cells(i, n, periodic)
-    return 0.5 * (x[_with(Q, ax, a)] + x[_with(Q, ax, b)])
+@numba.njit(cache=True)
+def _face_pairs(n, nf, periodic):
+    """(lower, upper) cells along an axis of n cells whose mean gives each of its nf faces: wrapped
+    if periodic, zero gradient (the end cell twice) at non-periodic ends."""
+    lo, hi = np.empty(nf, np.int64), np.empty(nf, np.int64)
+    for i in range(nf):
+        if periodic:
+            lo[i], hi[i] = (i - 1) % n, i % n
+        else:
+            lo[i], hi[i] = max(i - 1, 0), min(i, n - 1)
+    return lo, hi
 
 
 @numba.njit(cache=True)
 def cells_to_faces(x, ax, periodic, out):
-    """out = x interpolated to the faces normal to ax (linear; zero gradient at non-periodic ends)."""
-    n = x.shape[ax]
-    for i in range(out.shape[0]):
-        for j in range(out.shape[1]):
-            for k in range(out.shape[2]):
-                P = (i, j, k)
-                out[P] = _at_face(x, P, ax, P[ax], n, periodic)
+    """out = x interpolated to the faces normal to ax (linear; zero gradient at non-periodic ends).
+
+    One loop nest per axis, the axis' face-to-cell pairs precomputed: no branch in the inner loops.
+    """
+    n0, n1, n2 = out.shape
+    lo, hi = _face_pairs(x.shape[ax], out.shape[ax], periodic)
+    if ax == 0:
+        for i in range(n0):
+            a, b = lo[i], hi[i]
+            for j in range(n1):
+                for k in range(n2):
+                    out[i, j, k] = 0.5 * (x[a, j, k] + x[b, j, k])
+    elif ax == 1:
+        for i in range(n0):
+            for j in range(n1):
+                a, b = lo[j], hi[j]
+                for k in range(n2):
+                    out[i, j, k] = 0.5 * (x[i, a, k] + x[i, b, k])
+    else:
+        for i in range(n0):
+            for j in range(n1):
+                for k in range(n2):
+                    out[i, j, k] = 0.5 * (x[i, j, lo[k]] + x[i, j, hi[k]])
 
 
 # ---------------------------------------------------------------------------------------------- stencils

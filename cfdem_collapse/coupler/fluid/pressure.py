@@ -48,6 +48,7 @@ class Hierarchy(NamedTuple):
     diag: np.ndarray  #: stencil diagonals
     lower: np.ndarray  #: stencil lower coefficients, 3 per cell (level l at 3 offsets[l])
     upper: np.ndarray  #: stencil upper coefficients
+    inverse_diag: np.ndarray  #: 1 / diag, per cell of every level (the smoother multiplies by it)
     coarsest_inverse: np.ndarray  #: (m, m) dense inverse of the coarsest level
     neighbours: np.ndarray  #: (levels, 3, 2, max n) `kernels.neighbour_table` per level
     x: np.ndarray  #: work: corrections per level
@@ -76,6 +77,7 @@ def new_hierarchy(shape: tuple[int, int, int], periodic: np.ndarray) -> Hierarch
         np.zeros(total),
         np.zeros(3 * total),
         np.zeros(3 * total),
+        np.zeros(total),
         np.zeros((m, m)),
         np.array([_padded_table(s, periodic, int(shapes[0].max())) for s in shapes]),
         np.zeros(total),
@@ -195,21 +197,28 @@ def rebuild(H):
     nlev = len(H.shapes)
     for lev in range(nlev - 1):
         _coarsen(_level(H, lev), _level(H, lev + 1), H.coarsened[lev], H.periodic)
+    H.inverse_diag[:] = 1.0 / H.diag
     H.coarsest_inverse[:, :] = np.linalg.inv(_dense(_level(H, nlev - 1)))
 
 
 @numba.njit(cache=True)
-def _gauss_seidel(S, b, x, forward):
-    """One lexicographic Gauss-Seidel sweep on S x = b (forward, or backward: its adjoint)."""
+def _gauss_seidel(S, inverse_diag, b, x, forward):
+    """One lexicographic Gauss-Seidel sweep on S x = b (forward, or backward: its adjoint).
+
+    The innermost loop is written out per direction (a run-time index mapping there costs ~1.5x)
+    and multiplies by the stored 1 / diag (a division per cell costs ~2x).
+    """
     n0, n1, n2 = x.shape
     for t0 in range(n0):
         i0 = t0 if forward else n0 - 1 - t0
         for t1 in range(n1):
             i1 = t1 if forward else n1 - 1 - t1
-            for t2 in range(n2):
-                i2 = t2 if forward else n2 - 1 - t2
-                P = (i0, i1, i2)
-                x[P] = (b[P] - _neighbour_sum(S, x, P)) / S.diag[P]
+            if forward:
+                for i2 in range(n2):
+                    x[i0, i1, i2] = (b[i0, i1, i2] - _neighbour_sum(S, x, (i0, i1, i2))) * inverse_diag[i0, i1, i2]
+            else:
+                for i2 in range(n2 - 1, -1, -1):
+                    x[i0, i1, i2] = (b[i0, i1, i2] - _neighbour_sum(S, x, (i0, i1, i2))) * inverse_diag[i0, i1, i2]
 
 
 @numba.njit(cache=True)
@@ -222,7 +231,7 @@ def _vcycle(H, b, out):
         x, bl = _vector(H, H.x, lev), _vector(H, H.b, lev)
         x[:] = 0.0
         for _ in range(PRE_SWEEPS):
-            _gauss_seidel(S, bl, x, True)
+            _gauss_seidel(S, _vector(H, H.inverse_diag, lev), bl, x, True)
         bc = _vector(H, H.b, lev + 1)
         bc[:] = 0.0
         flags = H.coarsened[lev]
@@ -250,7 +259,7 @@ def _vcycle(H, b, out):
                 for i2 in range(n2):
                     x[i0, i1, i2] += xc[_coarse(i0, 0, flags), _coarse(i1, 1, flags), _coarse(i2, 2, flags)]
         for _ in range(PRE_SWEEPS):
-            _gauss_seidel(S, bl, x, False)
+            _gauss_seidel(S, _vector(H, H.inverse_diag, lev), bl, x, False)
     out[:] = _vector(H, H.x, 0)
 
 
