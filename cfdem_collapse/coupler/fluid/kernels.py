@@ -303,6 +303,7 @@ def add_direction(
     for j in range(nf):
         inner[j] = 1.0 if periodic or first < j < last else 0.0
     lo_end, hi_end = (0, m) if periodic else (1, m - 1)  # rows whose two faces are both inner faces
+    w_lo, w_hi, correction = np.zeros(nf), np.zeros(nf), np.zeros(nf)
     for a in range(A):
         for b in range(B):
             if periodic:
@@ -314,13 +315,28 @@ def add_direction(
                     delta[j + 1] = _cv_face(F, gamma, u, j, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi)[2]
                 for j in range(1, m):
                     delta[j + 1] = u[j, a, b] - u[j - 1, a, b]
-            for i in range(lo_end, hi_end):  # both faces inner: read them directly
+            # rows whose two faces are inner faces: per face once, the convective weight as the lower
+            # (w_lo) and as the upper (w_hi) face of a row and the limitedLinear correction; then the
+            # rows in a branch-free loop (the same terms as `_assemble_row`)
+            for j in range(lo_end, nf - lo_end):
+                Fj = F[j, a, b]
+                if scheme == LINEAR:
+                    w_lo[j] = 0.5 * Fj / h
+                    w_hi[j] = 0.5 * Fj / h
+                else:
+                    w_lo[j] = max(Fj, 0.0) / h
+                    w_hi[j] = min(Fj, 0.0) / h
+                correction[j] = _limiter(Fj, j, delta, inner, periodic, nf) if scheme == LIMITED_LINEAR else 0.0
+            for i in range(lo_end, hi_end):
                 jr = i + 1 - (m if periodic and i == m - 1 else 0)
-                face_lo = (F[i, a, b], gamma[i, a, b], 0.0, -1)
-                face_hi = (F[jr, a, b], gamma[jr, a, b], 0.0, -1)
-                _assemble_row(
-                    i, a, b, i, jr, face_lo, face_hi, T, diag, lower, upper, rhs, delta, inner, periodic, scheme, h
-                )
+                GL, GR = gamma[i, a, b], gamma[jr, a, b]
+                wL, wR = w_lo[i], w_hi[jr]
+                diag[i, a, b] += GL + GR + wL - wR
+                lower[i, a, b] = -(GL + wL)
+                upper[i, a, b] = wR - GR
+                r = (T[jr, a, b] - T[i, a, b]) / h
+                r += (correction[i] - correction[jr]) / h
+                rhs[i, a, b] += r
             if periodic:
                 continue
             for i in (0, m - 1):  # next to a box face
