@@ -364,22 +364,67 @@ def add_direction(
 
 
 @numba.njit(cache=True)
+def _gradient_tables(n, nf, periodic, kinds, outlet_p, outlets):
+    """Per c-face i of an axis of n cells: g_i = (upper_w[i] p[upper[i]] - lower_w[i] p[lower[i]] + offset[i]) / h.
+
+    Inner (and periodic) faces: (p_i - p_(i-1)) / h. Box faces: 0, or with `outlets` on an outlet
+    face the gradient to its fixed p half a cell away.
+    """
+    lower, upper = np.zeros(nf, np.int64), np.zeros(nf, np.int64)
+    lower_w, upper_w, offset = np.zeros(nf), np.zeros(nf), np.zeros(nf)
+    for i in range(nf):
+        if periodic or 0 < i < n:
+            lower[i], upper[i] = (i - 1) % n, i % n
+            lower_w[i] = upper_w[i] = 1.0
+        elif outlets and kinds[0 if i == 0 else 1] == OUTLET:
+            if i == 0:
+                upper_w[i], offset[i] = 2.0, -2.0 * outlet_p[0]
+            else:
+                lower[i], lower_w[i], offset[i] = n - 1, 2.0, 2.0 * outlet_p[1]
+    return lower, upper, lower_w, upper_w, offset
+
+
+@numba.njit(cache=True, inline="always")
+def _minus_gradient(base, coef, coef2, q, g):
+    """base - coef (coef2) g at q (coef2 None: compiled without it)."""
+    if coef2 is None:
+        return base[q] - coef[q] * g
+    return base[q] - coef[q] * coef2[q] * g
+
+
+@numba.njit(cache=True)
+def _subtract_gradient(c, base, coef, coef2, p, h, tables, out):
+    """out = base - coef (coef2) g on the c-faces, g of `_gradient_tables`; one loop nest per axis."""
+    lower, upper, wl, wu, offset = tables
+    n0, n1, n2 = out.shape
+    if c == 0:
+        for i in range(n0):
+            a, b, x, y, o = lower[i], upper[i], wl[i], wu[i], offset[i]
+            for j in range(n1):
+                for k in range(n2):
+                    g = (y * p[b, j, k] - x * p[a, j, k] + o) / h
+                    out[i, j, k] = _minus_gradient(base, coef, coef2, (i, j, k), g)
+    elif c == 1:
+        for i in range(n0):
+            for j in range(n1):
+                a, b, x, y, o = lower[j], upper[j], wl[j], wu[j], offset[j]
+                for k in range(n2):
+                    g = (y * p[i, b, k] - x * p[i, a, k] + o) / h
+                    out[i, j, k] = _minus_gradient(base, coef, coef2, (i, j, k), g)
+    else:
+        for i in range(n0):
+            for j in range(n1):
+                for k in range(n2):
+                    g = (wu[k] * p[i, j, upper[k]] - wl[k] * p[i, j, lower[k]] + offset[k]) / h
+                    out[i, j, k] = _minus_gradient(base, coef, coef2, (i, j, k), g)
+
+
+@numba.njit(cache=True)
 def subtract_pressure_gradient(c, b, eps_c, p, h, periodic, out):
     """out = b - eps_f grad p on the c-faces (predictor right-hand side; 0 gradient on boundary faces)."""
-    n = p.shape[c]
-    n0, n1, n2 = b.shape
-    for i0 in range(n0):
-        for i1 in range(n1):
-            for i2 in range(n2):
-                P = (i0, i1, i2)
-                i = P[c]
-                if periodic[c]:
-                    g = (p[_with(P, c, i % n)] - p[_with(P, c, (i - 1) % n)]) / h
-                elif i == 0 or i == n:
-                    g = 0.0
-                else:
-                    g = (p[_with(P, c, i)] - p[_with(P, c, i - 1)]) / h
-                out[P] = b[P] - eps_c[P] * g
+    no_kinds, no_p = np.zeros(2, np.int64), np.zeros(2)
+    tables = _gradient_tables(p.shape[c], out.shape[c], periodic[c], no_kinds, no_p, False)
+    _subtract_gradient(c, b, eps_c, None, p, h, tables, out)
 
 
 # ---------------------------------------------------------------------------------------------- pressure
@@ -500,27 +545,8 @@ def correct_velocity(c, hbya, rA, eps_c, p, grid, out):
     No correction on wall/inlet faces; on an outlet face the gradient is taken to the fixed p half a
     cell away.
     """
-    h = grid.h
-    n = p.shape[c]
-    n0, n1, n2 = out.shape
-    for i0 in range(n0):
-        for i1 in range(n1):
-            for i2 in range(n2):
-                P = (i0, i1, i2)
-                i = P[c]
-                if grid.periodic[c]:
-                    g = (p[_with(P, c, i % n)] - p[_with(P, c, (i - 1) % n)]) / h
-                elif 0 < i < n:
-                    g = (p[_with(P, c, i)] - p[_with(P, c, i - 1)]) / h
-                elif grid.kinds[c, 0 if i == 0 else 1] == OUTLET:
-                    if i == 0:
-                        g = 2.0 * (p[_with(P, c, 0)] - grid.outlet_p[c, 0]) / h
-                    else:
-                        g = 2.0 * (grid.outlet_p[c, 1] - p[_with(P, c, n - 1)]) / h
-                else:
-                    out[P] = hbya[P]
-                    continue
-                out[P] = hbya[P] - rA[P] * eps_c[P] * g
+    tables = _gradient_tables(p.shape[c], out.shape[c], grid.periodic[c], grid.kinds[c], grid.outlet_p[c], True)
+    _subtract_gradient(c, hbya, rA, eps_c, p, grid.h, tables, out)
 
 
 @numba.njit(cache=True)
