@@ -51,6 +51,7 @@ class Hierarchy(NamedTuple):
     inverse_diag: np.ndarray  #: 1 / diag, per cell of every level (the smoother multiplies by it)
     coarsest_inverse: np.ndarray  #: (m, m) dense inverse of the coarsest level
     neighbours: np.ndarray  #: (levels, 3, 2, max n) `kernels.neighbour_table` per level
+    coarse_index: np.ndarray  #: (levels, 3, max n) the coarse cell of each cell along each axis
     x: np.ndarray  #: work: corrections per level
     b: np.ndarray  #: work: right-hand sides per level
 
@@ -80,6 +81,7 @@ def new_hierarchy(shape: tuple[int, int, int], periodic: np.ndarray) -> Hierarch
         np.zeros(total),
         np.zeros((m, m)),
         np.array([_padded_table(s, periodic, int(shapes[0].max())) for s in shapes]),
+        np.array([[np.arange(int(shapes[0].max())) // (2 if f else 1) for f in pair] for pair in flags]),
         np.zeros(total),
         np.zeros(total),
     )
@@ -234,14 +236,14 @@ def _vcycle(H, b, out):
             _gauss_seidel(S, _vector(H, H.inverse_diag, lev), bl, x, True)
         bc = _vector(H, H.b, lev + 1)
         bc[:] = 0.0
-        flags = H.coarsened[lev]
+        c0, c1, c2 = H.coarse_index[lev, 0], H.coarse_index[lev, 1], H.coarse_index[lev, 2]
         n0, n1, n2 = x.shape
         for i0 in range(n0):
             for i1 in range(n1):
                 for i2 in range(n2):
                     P = (i0, i1, i2)
                     res = bl[P] - S.diag[P] * x[P] - _neighbour_sum(S, x, P)
-                    bc[_coarse(i0, 0, flags), _coarse(i1, 1, flags), _coarse(i2, 2, flags)] += res
+                    bc[c0[i0], c1[i1], c2[i2]] += res
     o0 = H.offsets[nlev - 1]
     m = H.coarsest_inverse.shape[0]
     for i in range(m):
@@ -252,12 +254,12 @@ def _vcycle(H, b, out):
     for lev in range(nlev - 2, -1, -1):
         S = _level(H, lev)
         x, bl, xc = _vector(H, H.x, lev), _vector(H, H.b, lev), _vector(H, H.x, lev + 1)
-        flags = H.coarsened[lev]
+        c0, c1, c2 = H.coarse_index[lev, 0], H.coarse_index[lev, 1], H.coarse_index[lev, 2]
         n0, n1, n2 = x.shape
         for i0 in range(n0):
             for i1 in range(n1):
                 for i2 in range(n2):
-                    x[i0, i1, i2] += xc[_coarse(i0, 0, flags), _coarse(i1, 1, flags), _coarse(i2, 2, flags)]
+                    x[i0, i1, i2] += xc[c0[i0], c1[i1], c2[i2]]
         for _ in range(PRE_SWEEPS):
             _gauss_seidel(S, _vector(H, H.inverse_diag, lev), bl, x, False)
     out[:] = _vector(H, H.x, 0)
