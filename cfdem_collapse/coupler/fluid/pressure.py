@@ -278,17 +278,23 @@ def pcg(H, b, x, rtol, atol, maxiter, r, z, p, q):
         return 0, 0
     tol = max(atol, rtol * bn)
     n0, n1, n2 = b.shape
+    rr = 0.0
     for i0 in range(n0):
         for i1 in range(n1):
             for i2 in range(n2):
                 P = (i0, i1, i2)
                 r[P] = b[P] - S.diag[P] * x[P] - _neighbour_sum(S, x, P)
+                rr += r[P] * r[P]
     rho_prev = 1.0
     for it in range(maxiter):
-        if np.sqrt(np.sum(r * r)) < tol:
+        if np.sqrt(rr) < tol:
             return it, 0
         _vcycle(H, r, z)
-        rho = np.sum(r * z)
+        rho = 0.0
+        for i0 in range(n0):
+            for i1 in range(n1):
+                for i2 in range(n2):
+                    rho += r[i0, i1, i2] * z[i0, i1, i2]
         if it == 0:
             p[:] = z
         else:
@@ -306,11 +312,13 @@ def pcg(H, b, x, rtol, atol, maxiter, r, z, p, q):
                     q[P] = v
                     pq += p[P] * v
         a = rho / pq
+        rr = 0.0
         for i0 in range(n0):
             for i1 in range(n1):
                 for i2 in range(n2):
                     x[i0, i1, i2] += a * p[i0, i1, i2]
                     r[i0, i1, i2] -= a * q[i0, i1, i2]
+                    rr += r[i0, i1, i2] * r[i0, i1, i2]
         rho_prev = rho
     return maxiter, 1
 
