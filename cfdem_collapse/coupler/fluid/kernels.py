@@ -74,34 +74,44 @@ def _with(P, d, v):
     return (P[0], P[1], v)
 
 
-@numba.njit(cache=True, inline="always")
-def _face_cells(i, n, periodic):
-    """The two cells (along an axis of n cells) whose mean gives face i: zero gradient at the ends."""
-    if periodic:
-        return (i - 1) % n, i % n
-    if i <= 0:
-        return 0, 0
-    if i >= n:
-        return n - 1, n - 1
-    return i - 1, i
-
-
-@numba.njit(cache=True, inline="always")
-def _at_face(x, Q, ax, i, n, periodic):
-    """Cell-like array x interpolated to face i along ax (other indices from Q)."""
-    a, b = _face_cells(i, n, periodic)
-    return 0.5 * (x[_with(Q, ax, a)] + x[_with(Q, ax, b)])
+@numba.njit(cache=True)
+def _face_pairs(n, nf, periodic):
+    """(lower, upper) cells along an axis of n cells whose mean gives each of its nf faces: wrapped
+    if periodic, zero gradient (the end cell twice) at non-periodic ends."""
+    lo, hi = np.empty(nf, np.int64), np.empty(nf, np.int64)
+    for i in range(nf):
+        if periodic:
+            lo[i], hi[i] = (i - 1) % n, i % n
+        else:
+            lo[i], hi[i] = max(i - 1, 0), min(i, n - 1)
+    return lo, hi
 
 
 @numba.njit(cache=True)
 def cells_to_faces(x, ax, periodic, out):
-    """out = x interpolated to the faces normal to ax (linear; zero gradient at non-periodic ends)."""
-    n = x.shape[ax]
-    for i in range(out.shape[0]):
-        for j in range(out.shape[1]):
-            for k in range(out.shape[2]):
-                P = (i, j, k)
-                out[P] = _at_face(x, P, ax, P[ax], n, periodic)
+    """out = x interpolated to the faces normal to ax (linear; zero gradient at non-periodic ends).
+
+    One loop nest per axis, the axis' face-to-cell pairs precomputed: no branch in the inner loops.
+    """
+    n0, n1, n2 = out.shape
+    lo, hi = _face_pairs(x.shape[ax], out.shape[ax], periodic)
+    if ax == 0:
+        for i in range(n0):
+            a, b = lo[i], hi[i]
+            for j in range(n1):
+                for k in range(n2):
+                    out[i, j, k] = 0.5 * (x[a, j, k] + x[b, j, k])
+    elif ax == 1:
+        for i in range(n0):
+            for j in range(n1):
+                a, b = lo[j], hi[j]
+                for k in range(n2):
+                    out[i, j, k] = 0.5 * (x[i, a, k] + x[i, b, k])
+    else:
+        for i in range(n0):
+            for j in range(n1):
+                for k in range(n2):
+                    out[i, j, k] = 0.5 * (x[i, j, lo[k]] + x[i, j, hi[k]])
 
 
 # ---------------------------------------------------------------------------------------------- stencils
@@ -293,6 +303,7 @@ def add_direction(
     for j in range(nf):
         inner[j] = 1.0 if periodic or first < j < last else 0.0
     lo_end, hi_end = (0, m) if periodic else (1, m - 1)  # rows whose two faces are both inner faces
+    w_lo, w_hi, correction = np.zeros(nf), np.zeros(nf), np.zeros(nf)
     for a in range(A):
         for b in range(B):
             if periodic:
@@ -304,13 +315,28 @@ def add_direction(
                     delta[j + 1] = _cv_face(F, gamma, u, j, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi)[2]
                 for j in range(1, m):
                     delta[j + 1] = u[j, a, b] - u[j - 1, a, b]
-            for i in range(lo_end, hi_end):  # both faces inner: read them directly
+            # rows whose two faces are inner faces: per face once, the convective weight as the lower
+            # (w_lo) and as the upper (w_hi) face of a row and the limitedLinear correction; then the
+            # rows in a branch-free loop (the same terms as `_assemble_row`)
+            for j in range(lo_end, nf - lo_end):
+                Fj = F[j, a, b]
+                if scheme == LINEAR:
+                    w_lo[j] = 0.5 * Fj / h
+                    w_hi[j] = 0.5 * Fj / h
+                else:
+                    w_lo[j] = max(Fj, 0.0) / h
+                    w_hi[j] = min(Fj, 0.0) / h
+                correction[j] = _limiter(Fj, j, delta, inner, periodic, nf) if scheme == LIMITED_LINEAR else 0.0
+            for i in range(lo_end, hi_end):
                 jr = i + 1 - (m if periodic and i == m - 1 else 0)
-                face_lo = (F[i, a, b], gamma[i, a, b], 0.0, -1)
-                face_hi = (F[jr, a, b], gamma[jr, a, b], 0.0, -1)
-                _assemble_row(
-                    i, a, b, i, jr, face_lo, face_hi, T, diag, lower, upper, rhs, delta, inner, periodic, scheme, h
-                )
+                GL, GR = gamma[i, a, b], gamma[jr, a, b]
+                wL, wR = w_lo[i], w_hi[jr]
+                diag[i, a, b] += GL + GR + wL - wR
+                lower[i, a, b] = -(GL + wL)
+                upper[i, a, b] = wR - GR
+                r = (T[jr, a, b] - T[i, a, b]) / h
+                r += (correction[i] - correction[jr]) / h
+                rhs[i, a, b] += r
             if periodic:
                 continue
             for i in (0, m - 1):  # next to a box face
@@ -338,22 +364,67 @@ def add_direction(
 
 
 @numba.njit(cache=True)
+def _gradient_tables(n, nf, periodic, kinds, outlet_p, outlets):
+    """Per c-face i of an axis of n cells: g_i = (upper_w[i] p[upper[i]] - lower_w[i] p[lower[i]] + offset[i]) / h.
+
+    Inner (and periodic) faces: (p_i - p_(i-1)) / h. Box faces: 0, or with `outlets` on an outlet
+    face the gradient to its fixed p half a cell away.
+    """
+    lower, upper = np.zeros(nf, np.int64), np.zeros(nf, np.int64)
+    lower_w, upper_w, offset = np.zeros(nf), np.zeros(nf), np.zeros(nf)
+    for i in range(nf):
+        if periodic or 0 < i < n:
+            lower[i], upper[i] = (i - 1) % n, i % n
+            lower_w[i] = upper_w[i] = 1.0
+        elif outlets and kinds[0 if i == 0 else 1] == OUTLET:
+            if i == 0:
+                upper_w[i], offset[i] = 2.0, -2.0 * outlet_p[0]
+            else:
+                lower[i], lower_w[i], offset[i] = n - 1, 2.0, 2.0 * outlet_p[1]
+    return lower, upper, lower_w, upper_w, offset
+
+
+@numba.njit(cache=True, inline="always")
+def _minus_gradient(base, coef, coef2, q, g):
+    """base - coef (coef2) g at q (coef2 None: compiled without it)."""
+    if coef2 is None:
+        return base[q] - coef[q] * g
+    return base[q] - coef[q] * coef2[q] * g
+
+
+@numba.njit(cache=True)
+def _subtract_gradient(c, base, coef, coef2, p, h, tables, out):
+    """out = base - coef (coef2) g on the c-faces, g of `_gradient_tables`; one loop nest per axis."""
+    lower, upper, wl, wu, offset = tables
+    n0, n1, n2 = out.shape
+    if c == 0:
+        for i in range(n0):
+            a, b, x, y, o = lower[i], upper[i], wl[i], wu[i], offset[i]
+            for j in range(n1):
+                for k in range(n2):
+                    g = (y * p[b, j, k] - x * p[a, j, k] + o) / h
+                    out[i, j, k] = _minus_gradient(base, coef, coef2, (i, j, k), g)
+    elif c == 1:
+        for i in range(n0):
+            for j in range(n1):
+                a, b, x, y, o = lower[j], upper[j], wl[j], wu[j], offset[j]
+                for k in range(n2):
+                    g = (y * p[i, b, k] - x * p[i, a, k] + o) / h
+                    out[i, j, k] = _minus_gradient(base, coef, coef2, (i, j, k), g)
+    else:
+        for i in range(n0):
+            for j in range(n1):
+                for k in range(n2):
+                    g = (wu[k] * p[i, j, upper[k]] - wl[k] * p[i, j, lower[k]] + offset[k]) / h
+                    out[i, j, k] = _minus_gradient(base, coef, coef2, (i, j, k), g)
+
+
+@numba.njit(cache=True)
 def subtract_pressure_gradient(c, b, eps_c, p, h, periodic, out):
     """out = b - eps_f grad p on the c-faces (predictor right-hand side; 0 gradient on boundary faces)."""
-    n = p.shape[c]
-    n0, n1, n2 = b.shape
-    for i0 in range(n0):
-        for i1 in range(n1):
-            for i2 in range(n2):
-                P = (i0, i1, i2)
-                i = P[c]
-                if periodic[c]:
-                    g = (p[_with(P, c, i % n)] - p[_with(P, c, (i - 1) % n)]) / h
-                elif i == 0 or i == n:
-                    g = 0.0
-                else:
-                    g = (p[_with(P, c, i)] - p[_with(P, c, i - 1)]) / h
-                out[P] = b[P] - eps_c[P] * g
+    no_kinds, no_p = np.zeros(2, np.int64), np.zeros(2)
+    tables = _gradient_tables(p.shape[c], out.shape[c], periodic[c], no_kinds, no_p, False)
+    _subtract_gradient(c, b, eps_c, None, p, h, tables, out)
 
 
 # ---------------------------------------------------------------------------------------------- pressure
@@ -474,27 +545,8 @@ def correct_velocity(c, hbya, rA, eps_c, p, grid, out):
     No correction on wall/inlet faces; on an outlet face the gradient is taken to the fixed p half a
     cell away.
     """
-    h = grid.h
-    n = p.shape[c]
-    n0, n1, n2 = out.shape
-    for i0 in range(n0):
-        for i1 in range(n1):
-            for i2 in range(n2):
-                P = (i0, i1, i2)
-                i = P[c]
-                if grid.periodic[c]:
-                    g = (p[_with(P, c, i % n)] - p[_with(P, c, (i - 1) % n)]) / h
-                elif 0 < i < n:
-                    g = (p[_with(P, c, i)] - p[_with(P, c, i - 1)]) / h
-                elif grid.kinds[c, 0 if i == 0 else 1] == OUTLET:
-                    if i == 0:
-                        g = 2.0 * (p[_with(P, c, 0)] - grid.outlet_p[c, 0]) / h
-                    else:
-                        g = 2.0 * (grid.outlet_p[c, 1] - p[_with(P, c, n - 1)]) / h
-                else:
-                    out[P] = hbya[P]
-                    continue
-                out[P] = hbya[P] - rA[P] * eps_c[P] * g
+    tables = _gradient_tables(p.shape[c], out.shape[c], grid.periodic[c], grid.kinds[c], grid.outlet_p[c], True)
+    _subtract_gradient(c, hbya, rA, eps_c, p, grid.h, tables, out)
 
 
 @numba.njit(cache=True)

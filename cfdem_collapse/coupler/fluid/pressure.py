@@ -48,8 +48,10 @@ class Hierarchy(NamedTuple):
     diag: np.ndarray  #: stencil diagonals
     lower: np.ndarray  #: stencil lower coefficients, 3 per cell (level l at 3 offsets[l])
     upper: np.ndarray  #: stencil upper coefficients
+    inverse_diag: np.ndarray  #: 1 / diag, per cell of every level (the smoother multiplies by it)
     coarsest_inverse: np.ndarray  #: (m, m) dense inverse of the coarsest level
     neighbours: np.ndarray  #: (levels, 3, 2, max n) `kernels.neighbour_table` per level
+    coarse_index: np.ndarray  #: (levels, 3, max n) the coarse cell of each cell along each axis
     x: np.ndarray  #: work: corrections per level
     b: np.ndarray  #: work: right-hand sides per level
 
@@ -76,8 +78,10 @@ def new_hierarchy(shape: tuple[int, int, int], periodic: np.ndarray) -> Hierarch
         np.zeros(total),
         np.zeros(3 * total),
         np.zeros(3 * total),
+        np.zeros(total),
         np.zeros((m, m)),
         np.array([_padded_table(s, periodic, int(shapes[0].max())) for s in shapes]),
+        np.array([[np.arange(int(shapes[0].max())) // (2 if f else 1) for f in pair] for pair in flags]),
         np.zeros(total),
         np.zeros(total),
     )
@@ -195,21 +199,28 @@ def rebuild(H):
     nlev = len(H.shapes)
     for lev in range(nlev - 1):
         _coarsen(_level(H, lev), _level(H, lev + 1), H.coarsened[lev], H.periodic)
+    H.inverse_diag[:] = 1.0 / H.diag
     H.coarsest_inverse[:, :] = np.linalg.inv(_dense(_level(H, nlev - 1)))
 
 
 @numba.njit(cache=True)
-def _gauss_seidel(S, b, x, forward):
-    """One lexicographic Gauss-Seidel sweep on S x = b (forward, or backward: its adjoint)."""
+def _gauss_seidel(S, inverse_diag, b, x, forward):
+    """One lexicographic Gauss-Seidel sweep on S x = b (forward, or backward: its adjoint).
+
+    The innermost loop is written out per direction (a run-time index mapping there costs ~1.5x)
+    and multiplies by the stored 1 / diag (a division per cell costs ~2x).
+    """
     n0, n1, n2 = x.shape
     for t0 in range(n0):
         i0 = t0 if forward else n0 - 1 - t0
         for t1 in range(n1):
             i1 = t1 if forward else n1 - 1 - t1
-            for t2 in range(n2):
-                i2 = t2 if forward else n2 - 1 - t2
-                P = (i0, i1, i2)
-                x[P] = (b[P] - _neighbour_sum(S, x, P)) / S.diag[P]
+            if forward:
+                for i2 in range(n2):
+                    x[i0, i1, i2] = (b[i0, i1, i2] - _neighbour_sum(S, x, (i0, i1, i2))) * inverse_diag[i0, i1, i2]
+            else:
+                for i2 in range(n2 - 1, -1, -1):
+                    x[i0, i1, i2] = (b[i0, i1, i2] - _neighbour_sum(S, x, (i0, i1, i2))) * inverse_diag[i0, i1, i2]
 
 
 @numba.njit(cache=True)
@@ -222,17 +233,17 @@ def _vcycle(H, b, out):
         x, bl = _vector(H, H.x, lev), _vector(H, H.b, lev)
         x[:] = 0.0
         for _ in range(PRE_SWEEPS):
-            _gauss_seidel(S, bl, x, True)
+            _gauss_seidel(S, _vector(H, H.inverse_diag, lev), bl, x, True)
         bc = _vector(H, H.b, lev + 1)
         bc[:] = 0.0
-        flags = H.coarsened[lev]
+        c0, c1, c2 = H.coarse_index[lev, 0], H.coarse_index[lev, 1], H.coarse_index[lev, 2]
         n0, n1, n2 = x.shape
         for i0 in range(n0):
             for i1 in range(n1):
                 for i2 in range(n2):
                     P = (i0, i1, i2)
                     res = bl[P] - S.diag[P] * x[P] - _neighbour_sum(S, x, P)
-                    bc[_coarse(i0, 0, flags), _coarse(i1, 1, flags), _coarse(i2, 2, flags)] += res
+                    bc[c0[i0], c1[i1], c2[i2]] += res
     o0 = H.offsets[nlev - 1]
     m = H.coarsest_inverse.shape[0]
     for i in range(m):
@@ -243,14 +254,14 @@ def _vcycle(H, b, out):
     for lev in range(nlev - 2, -1, -1):
         S = _level(H, lev)
         x, bl, xc = _vector(H, H.x, lev), _vector(H, H.b, lev), _vector(H, H.x, lev + 1)
-        flags = H.coarsened[lev]
+        c0, c1, c2 = H.coarse_index[lev, 0], H.coarse_index[lev, 1], H.coarse_index[lev, 2]
         n0, n1, n2 = x.shape
         for i0 in range(n0):
             for i1 in range(n1):
                 for i2 in range(n2):
-                    x[i0, i1, i2] += xc[_coarse(i0, 0, flags), _coarse(i1, 1, flags), _coarse(i2, 2, flags)]
+                    x[i0, i1, i2] += xc[c0[i0], c1[i1], c2[i2]]
         for _ in range(PRE_SWEEPS):
-            _gauss_seidel(S, bl, x, False)
+            _gauss_seidel(S, _vector(H, H.inverse_diag, lev), bl, x, False)
     out[:] = _vector(H, H.x, 0)
 
 
@@ -267,17 +278,23 @@ def pcg(H, b, x, rtol, atol, maxiter, r, z, p, q):
         return 0, 0
     tol = max(atol, rtol * bn)
     n0, n1, n2 = b.shape
+    rr = 0.0
     for i0 in range(n0):
         for i1 in range(n1):
             for i2 in range(n2):
                 P = (i0, i1, i2)
                 r[P] = b[P] - S.diag[P] * x[P] - _neighbour_sum(S, x, P)
+                rr += r[P] * r[P]
     rho_prev = 1.0
     for it in range(maxiter):
-        if np.sqrt(np.sum(r * r)) < tol:
+        if np.sqrt(rr) < tol:
             return it, 0
         _vcycle(H, r, z)
-        rho = np.sum(r * z)
+        rho = 0.0
+        for i0 in range(n0):
+            for i1 in range(n1):
+                for i2 in range(n2):
+                    rho += r[i0, i1, i2] * z[i0, i1, i2]
         if it == 0:
             p[:] = z
         else:
@@ -295,11 +312,13 @@ def pcg(H, b, x, rtol, atol, maxiter, r, z, p, q):
                     q[P] = v
                     pq += p[P] * v
         a = rho / pq
+        rr = 0.0
         for i0 in range(n0):
             for i1 in range(n1):
                 for i2 in range(n2):
                     x[i0, i1, i2] += a * p[i0, i1, i2]
                     r[i0, i1, i2] -= a * q[i0, i1, i2]
+                    rr += r[i0, i1, i2] * r[i0, i1, i2]
         rho_prev = rho
     return maxiter, 1
 
