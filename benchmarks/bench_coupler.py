@@ -145,9 +145,10 @@ def main() -> None:
             f"{r['resolution']:7d} {r['grains']:6d} {r['cells']:6d} {r['dem_only']:9.3f} {s['total']:9.3f} "
             f"{ratio:6.2f} | {parts}"
         )
-    grains = np.array([r["grains"] for r in rows], float)
-    slope = np.polyfit(np.log(grains), np.log([r["split"]["total"] for r in rows]), 1)[0]
-    print(f"coupled cost ~ N_grains^{slope:.2f} (h_i = {resolutions[0]}..{resolutions[-1]} d_p)")
+    if len(rows) > 1:  # the exponent needs two resolutions at least
+        grains = np.array([r["grains"] for r in rows], float)
+        slope = np.polyfit(np.log(grains), np.log([r["split"]["total"] for r in rows]), 1)[0]
+        print(f"coupled cost ~ N_grains^{slope:.2f} (h_i = {resolutions[0]}..{resolutions[-1]} d_p)")
     big = rows[-1]
     if not parallel:
         return
