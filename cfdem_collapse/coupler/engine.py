@@ -54,7 +54,8 @@ CHECKPOINT = paths.from_cfd(paths.CFDEM_CHECKPOINT)
 #: Where the fluid is solved on several ranks (default first): "root" (rank 0, which broadcasts u,
 #: grad p, div tau; the other ranks wait, yielding their core) or "replicated" (every rank, the same
 #: fluid from the same summed cell arrays, no broadcast). Measured by benchmarks/bench_coupler.py at
-#: h_i = 30 d_p on 2 ranks: root 479 ms per coupling step, replicated 508 (2 shared cores).
+#: h_i = 30 d_p on 2 ranks: 40.50 ms (root) and 40.51 ms (replicated) per coupling step on a quiet
+#: 2-core machine (479 and 508 ms when other jobs shared the cores).
 FLUID_PLACEMENT_ENV = "CFDEM_COLLAPSE_FLUID"
 FLUID_PLACEMENTS = ("root", "replicated")
 #: The line the coupler prints at the end: wall time per coupling step of each part (benchmarks read it).
