@@ -90,6 +90,14 @@ Resolution_ = Annotated[
     ),
 ]
 SceneFile_ = Annotated[Path | None, typer.Option("--scene", help="scene TOML file")]
+Fidelity_ = Annotated[
+    str | None,
+    typer.Option(
+        "--fidelity",
+        help="e.g. 5pct: the cheapest settings within 5% of J19's (h_i = 30 d_p, paper E) that the committed "
+        "accuracy-cost study of the regime found (studies/results/accuracy_cost_<regime>/)",
+    ),
+]
 
 
 def _scene(regime: Regime | None, size: Size | None, resolution: int, scene_file: Path | None) -> Scene:
@@ -98,6 +106,27 @@ def _scene(regime: Regime | None, size: Size | None, resolution: int, scene_file
     if regime is None or size is None:
         raise SceneError("give --regime and --size (a preset) or --scene FILE.toml")
     return presets.preset(regime, size, resolution)
+
+
+def _fidelity_scene(
+    regime: Regime | None,
+    size: Size | None,
+    resolution: int | None,
+    level: str,
+    case: Path | None,
+    scene_file: Path | None,
+) -> Scene:
+    """The preset at the settings the committed accuracy-cost study chose; prints where they come from."""
+    from cfdem_collapse.study import fidelity  # pandas only here
+
+    if case is not None or scene_file is not None or resolution is not None:
+        raise SceneError("--fidelity chooses a preset's resolution and numerics: give --regime and --size only "
+                         "(not a case folder, --scene or --resolution)")  # fmt: skip
+    if regime is None or size is None:
+        raise SceneError("--fidelity needs --regime and --size")
+    choice = fidelity.choose(fidelity.results_for(regime), fidelity.parse_level(level))
+    err.print(choice.describe())
+    return fidelity.fidelity_scene(regime, size, choice)
 
 
 _COLUMNS = ("id", "regime", "d_p", "E", "mu_f", "rho_f", "St", "r_rho", "Re", "regime_time")
@@ -175,8 +204,16 @@ def run(
     case: Annotated[Path | None, typer.Argument(help="rendered case folder")] = None,
     regime: Regime_ = None,
     size: Size_ = None,
-    resolution: Resolution_ = presets.DEFAULT_RESOLUTION,
+    resolution: Annotated[
+        int | None,
+        typer.Option(
+            "--resolution",
+            min=presets.MIN_RESOLUTION,
+            help=f"h_i / d_p [default: {presets.DEFAULT_RESOLUTION}; {presets.PAPER_RESOLUTION} = the paper's]",
+        ),
+    ] = None,
     scene_file: SceneFile_ = None,
+    fidelity: Fidelity_ = None,
     out_dir: Annotated[Path | None, typer.Option("--out", help="case folder (default: runs/<ID>-r<N>)")] = None,
     engine: Annotated[Engine, typer.Option("--engine", help="auto: liggghts if dry, else cfdem or builtin")] = (
         Engine.AUTO
@@ -190,7 +227,14 @@ def run(
     dry_run: Annotated[bool, typer.Option("--dry-run", help="print the command sequence only; writes nothing")] = False,
 ) -> None:
     """Run a case folder, or render a preset first and run it."""
-    if case is None:
+    if fidelity is not None:
+        scene = _fidelity_scene(regime, size, resolution, fidelity, case, scene_file)
+        case = out_dir or Path("runs") / f"{scene.name}-{fidelity}"
+        rendered = (case / "scene.toml").exists()
+        if not rendered:
+            case_files(scene, case)
+    elif case is None:
+        resolution = resolution or presets.DEFAULT_RESOLUTION
         scene = _scene(regime, size, resolution, scene_file)
         case = out_dir or Path("runs") / f"{scene.name}-r{resolution}"
         rendered = (case / "scene.toml").exists()

@@ -114,6 +114,12 @@ def test_wrong_type_names_field_and_expected_type(tmp_path: Path) -> None:
         (["render", "--regime", "inertial", "--size", "XL"], ["'--size'", "'XL' is not one of 'L', 'M', 'S'"]),
         (["run", "--regime", "inertial", "--size", "M", "--engine", "fast"], ["'--engine'", "'builtin'"]),
         (["scale", "--format", "yaml"], ["'--format'", "'table', 'json'"]),
+        (["run", "--regime", "free-fall", "--size", "M", "--fidelity", "5"], ["--fidelity = '5'", "<N>pct"]),
+        (
+            ["run", "--regime", "free-fall", "--size", "M", "--fidelity", "5pct", "--resolution", "12"],
+            ["--fidelity chooses", "--resolution"],
+        ),
+        (["run", "--regime", "free-fall", "--fidelity", "5pct"], ["--fidelity needs --regime and --size"]),
     ],
 )
 def test_bad_options_are_one_line(tmp_path: Path, args: list[str], fragments: list[str]) -> None:

@@ -27,11 +27,19 @@ from cfdem_collapse.scene.scaling import t_free_fall
 #: the excess poured so that the settled column overtops h_i before trimming.
 EXPECTED_PACKING = 0.58
 POUR_EXCESS = 1.12
-#: Settling stage length in free-fall times of the pour height: 4 leaves a
-#: kinetic energy of ~1e-13 J at h_i = 10 d_p (measured with LIGGGHTS 3.8).
+#: Settling stage: at most this many free-fall times of the pour height (4 leaves a kinetic energy of
+#: ~1e-13 J at h_i = 10 d_p, measured with LIGGGHTS 3.8), at least SETTLE_MIN_FALL_TIMES (the pour lands).
 SETTLE_FALL_TIMES = 4.0
-#: Rest after trimming, as a fraction of the settling stage.
+SETTLE_MIN_FALL_TIMES = 1.0
+#: Rest after trimming: at most this fraction of the settling stage's cap, at least RELAX_MIN_FRACTION of it.
 RELAX_FRACTION = 0.25
+RELAX_MIN_FRACTION = 0.25 * RELAX_FRACTION
+#: Settling and rest end early once the grains' rms speed is below REST_SPEED_FRACTION sqrt(g d_p),
+#: tested every REST_CHECKS-th of the settling cap. 0.01 sqrt(g d_p) is 0.2% of the collapse's speed scale
+#: sqrt(g h_i) at h_i = 30 d_p; the pour of the paper's column (FM, h_i = 30 d_p, LIGGGHTS 3.8) gets there
+#: after 1.4 fall times instead of 4, the trimmed column after 0.25 of the rest cap.
+REST_SPEED_FRACTION = 0.01
+REST_CHECKS = 40
 #: Thermo lines (progress) per run and restart files per run.
 THERMO_LINES = 200
 RESTARTS = 10
@@ -80,7 +88,12 @@ class DemPlan:
     fill_height: float
     dt: float
     n_settle_steps: int
+    n_settle_min_steps: int
     n_relax_steps: int
+    n_relax_min_steps: int
+    rest_check_steps: int
+    rest_speed: float
+    rest_speed_fraction: float
     n_steps: int
     output_interval: int
     thermo_interval: int
@@ -106,7 +119,7 @@ class DemPlan:
 
     @property
     def packing_steps(self) -> int:
-        """Steps of the packing run (settle, then rest after the trim)."""
+        """Most steps the packing run takes (settle, then rest after the trim; both may stop earlier)."""
         return self.n_settle_steps + self.n_relax_steps
 
 
@@ -154,7 +167,12 @@ def dem_plan(scene: Scene) -> DemPlan:
         fill_height=fill_height,
         dt=scene.dt,
         n_settle_steps=math.ceil(settle_time / scene.dt),
+        n_settle_min_steps=math.ceil(SETTLE_MIN_FALL_TIMES / SETTLE_FALL_TIMES * settle_time / scene.dt),
         n_relax_steps=math.ceil(RELAX_FRACTION * settle_time / scene.dt),
+        n_relax_min_steps=math.ceil(RELAX_MIN_FRACTION * settle_time / scene.dt),
+        rest_check_steps=math.ceil(settle_time / REST_CHECKS / scene.dt),
+        rest_speed=REST_SPEED_FRACTION * math.sqrt(scaling.G * p.d_p),
+        rest_speed_fraction=REST_SPEED_FRACTION,
         n_steps=n_steps,
         output_interval=cfd.write_every_dem_steps if cfd else scene.output_every,
         thermo_interval=max(1, n_steps // THERMO_LINES),

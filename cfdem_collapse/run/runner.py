@@ -326,8 +326,18 @@ def archive_outputs(case: Path) -> Path:
 ProgressHook = Callable[[float, float], None]
 
 
-def _execute(command: Command, log: Path, on_progress: ProgressHook) -> tuple[int, dict[str, str]]:
-    """Run one command, teeing its output to `log`; returns (exit status, solver versions in its banner)."""
+def _wait(process: subprocess.Popen[str]) -> tuple[int, float]:
+    """Exit status, and CPU seconds (user + system) of the process and every descendant it waited for.
+
+    wait4(2) reports the rusage of the child and of its own reaped children: mpirun's ranks count.
+    """
+    _, status, usage = os.wait4(process.pid, 0)
+    process.returncode = os.waitstatus_to_exitcode(status)
+    return process.returncode, usage.ru_utime + usage.ru_stime
+
+
+def _execute(command: Command, log: Path, on_progress: ProgressHook) -> tuple[int, float, dict[str, str]]:
+    """Run one command, teeing its output to `log`; returns (exit status, CPU seconds, solver versions)."""
     versions: dict[str, str] = {}
     with open(log, "w", encoding="utf-8") as sink:
         process = subprocess.Popen(
@@ -350,7 +360,7 @@ def _execute(command: Command, log: Path, on_progress: ProgressHook) -> tuple[in
                         versions[solver] = match.group(1)
                 if command.progress and (t := command.progress(line)) is not None:
                     on_progress(t, command.end_time)
-            return process.wait(), versions
+            return (*_wait(process), versions)
         except KeyboardInterrupt:
             os.killpg(process.pid, signal.SIGTERM)
             try:
@@ -465,7 +475,7 @@ def _run_commands(
         start = time.perf_counter()
         try:
             with _progress_bar(console, command.name) as hook:
-                status, solver_versions = _execute(command, log, hook)
+                status, cpu_time, solver_versions = _execute(command, log, hook)
         except KeyboardInterrupt:
             record.update(wall_time=time.perf_counter() - start, exit_status="interrupted")
             manifest.data["status"] = "interrupted"
@@ -475,7 +485,7 @@ def _run_commands(
                 path=case,
                 log=log,
             ) from None
-        record.update(wall_time=time.perf_counter() - start, exit_status=status)
+        record.update(wall_time=time.perf_counter() - start, cpu_time=cpu_time, exit_status=status)
         manifest.data["versions"].update(solver_versions)
         if status != 0:
             manifest.data["status"] = "failed"
@@ -489,7 +499,8 @@ def _run_commands(
             )
         manifest.save()
     manifest.data["status"] = "finished"
-    manifest.data["wall_time"] = sum(c.get("wall_time", 0.0) for c in manifest.data["commands"])
+    for total in ("wall_time", "cpu_time"):
+        manifest.data[total] = sum(c.get(total, 0.0) for c in manifest.data["commands"])
     manifest.save()
     return manifest
 

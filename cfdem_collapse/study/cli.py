@@ -10,6 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from cfdem_collapse.errors import StudyError
+from cfdem_collapse.study.accuracy import FIDELITY_TOLERANCE, cheapest_within
 from cfdem_collapse.study.execute import Executor, Study, failures, open_study, run_study, states
 from cfdem_collapse.study.folder import SPEC, MemberState, State
 from cfdem_collapse.study.slurm import SlurmOptions
@@ -92,6 +93,16 @@ def analyze(study_dir: Annotated[Path, typer.Argument(help="study folder")]) -> 
     table = study_table(study_dir, current, study.reference)
     for path in [*write_table(study_dir, table), *figures.draw(study_dir, current, study.reference, table)]:
         out.print(f"wrote {path}")
+    if "error" in table:
+        try:
+            best = cheapest_within(table, FIDELITY_TOLERANCE)
+        except StudyError as error:
+            out.print(f"{error}")
+        else:
+            out.print(
+                f"cheapest within {FIDELITY_TOLERANCE:.0%} of {study.reference}: {best['id']} "
+                f"(error {best['error']:.1%}, CPU time {best['cost_fraction']:.1%} of the reference's)"
+            )
 
 
 @study_app.command("list")

@@ -1,8 +1,10 @@
 """One row per member: its varied values, state, costs and metrics -> study.csv and study.parquet.
 
 Costs come from the member's manifest.json (wall time of each stage `collapse
-run` recorded, summed over attempts; DEM steps), metrics from post/series.csv
-(metrics.py); the reference member's series gives the largest differences.
+run` recorded, summed over attempts; DEM steps), the packed column's solid
+fraction from its packing log (output/packing_log.py), metrics from
+post/series.csv (metrics.py); the reference member's series gives the largest
+differences, and error / cost_fraction / pareto (accuracy.py).
 """
 
 from __future__ import annotations
@@ -13,7 +15,9 @@ from typing import Any
 
 import pandas as pd
 
+from cfdem_collapse.output.packing_log import packed_column
 from cfdem_collapse.scene.physics import select_physics
+from cfdem_collapse.study.accuracy import with_accuracy
 from cfdem_collapse.study.folder import SERIES, MemberState, State, member_dir, read_manifest
 from cfdem_collapse.study.members import Member
 from cfdem_collapse.study.metrics import difference_to_reference, member_metrics
@@ -23,13 +27,16 @@ ID_COLUMNS = ["id", "state", "note"]
 
 
 def _costs(manifest: dict[str, Any], member: Member) -> dict[str, Any]:
-    """Wall time per stage (s), DEM and CFD steps, ranks and engine."""
+    """Wall and CPU time per stage (s; CPU of every rank, so a loaded machine does not inflate it), DEM and
+    CFD steps, ranks and engine."""
     assert member.scene is not None
     row: dict[str, Any] = {"engine": manifest.get("engine"), "n_procs": member.scene.numerics.n_procs}
     for command in manifest.get("commands", []):
-        key = f"wall_{command['name']}"
-        row[key] = row.get(key, 0.0) + float(command.get("wall_time", 0.0))
+        for clock in ("wall", "cpu"):
+            key = f"{clock}_{command['name']}"
+            row[key] = row.get(key, 0.0) + float(command.get(f"{clock}_time", 0.0))
     row["wall_time"] = manifest.get("wall_time", math.nan)
+    row["cpu_time"] = manifest.get("cpu_time", math.nan)
     row["dem_steps"] = manifest.get("n_steps", member.scene.n_steps)
     fluid = select_physics(member.scene).fluid
     row["cfd_steps"] = math.ceil(row["dem_steps"] / member.scene.numerics.coupling_interval) if fluid else 0
@@ -51,6 +58,9 @@ def study_table(study: Path, states: list[MemberState], reference: str | None) -
         row: dict[str, Any] = {"id": member.id, **member.values, "state": s.state.value, "note": s.note}
         if member.scene is not None:
             row.update(_costs(read_manifest(member_dir(study, member.id)), member))
+            column = packed_column(member_dir(study, member.id))
+            if column is not None:
+                row.update(phi=column.phi, phi_core=column.phi_core)
         if member.id in finished:
             assert member.scene is not None
             series = read_series(study, member)
@@ -60,7 +70,8 @@ def study_table(study: Path, states: list[MemberState], reference: str | None) -
                 row["reference"] = ref.id
                 row.update(difference_to_reference(series, member.scene, ref_series, ref.scene))
         rows.append(row)
-    return pd.DataFrame(rows)
+    table = pd.DataFrame(rows)
+    return with_accuracy(table, ref.id) if ref is not None else table
 
 
 def write_table(study: Path, table: pd.DataFrame) -> list[Path]:

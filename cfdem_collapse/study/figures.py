@@ -12,6 +12,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from cfdem_collapse.analysis.series import normalized  # noqa: E402
+from cfdem_collapse.study.accuracy import FIDELITY_TOLERANCE  # noqa: E402
 from cfdem_collapse.study.collect import read_series  # noqa: E402
 from cfdem_collapse.study.folder import MemberState, State  # noqa: E402
 
@@ -60,7 +61,30 @@ def cost(table: pd.DataFrame, path: Path) -> Path:
     return path
 
 
+def accuracy_cost(table: pd.DataFrame, tolerance: float, path: Path) -> Path:
+    """Error against the reference (accuracy.py) over CPU time as a fraction of the reference's; Pareto front
+    joined, the tolerance drawn, every member labelled."""
+    done = table[table["state"] == State.FINISHED.value].sort_values("cost_fraction")
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
+    ax.loglog(done["cost_fraction"], 100 * done["error"].clip(lower=1e-4), "o", color="0.6", label="member")
+    front = done[done["pareto"].astype(bool)]
+    ax.loglog(front["cost_fraction"], 100 * front["error"].clip(lower=1e-4), "k-o", label="Pareto front")
+    for _, row in done.iterrows():
+        ax.annotate(row["id"], (row["cost_fraction"], 100 * max(row["error"], 1e-4)), fontsize=6,
+                    xytext=(3, 3), textcoords="offset points")  # fmt: skip
+    ax.axhline(100 * tolerance, color="tab:red", lw=0.8, ls="--", label=f"{tolerance:.0%}")
+    ax.set_xlabel("CPU time / reference's")
+    ax.set_ylabel("error in runout (% of the reference's)")
+    ax.legend(frameon=False, fontsize=8)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
 def draw(study: Path, states: list[MemberState], reference: str | None, table: pd.DataFrame) -> list[Path]:
     out = study / "figures"
     out.mkdir(exist_ok=True)
-    return [curves(study, states, reference, out / "curves.png"), cost(table, out / "cost.png")]
+    paths = [curves(study, states, reference, out / "curves.png"), cost(table, out / "cost.png")]
+    if "error" in table:
+        paths.append(accuracy_cost(table, FIDELITY_TOLERANCE, out / "accuracy_cost.png"))
+    return paths

@@ -164,7 +164,7 @@ def load_spec(path: Path) -> StudySpec:
     return parse_spec(path.read_text(), path.resolve())
 
 
-def _studies_dir() -> Path:
+def studies_dir() -> Path:
     """The shipped specs: the wheel's cfdem_collapse/studies, or the repository's studies/ (editable install)."""
     packaged = resources.files("cfdem_collapse") / "studies"
     if packaged.is_dir():
@@ -174,7 +174,7 @@ def _studies_dir() -> Path:
 
 def shipped_specs() -> dict[str, Path]:
     """Specs the project ships, by name (file stem)."""
-    return {path.stem: path for path in sorted(_studies_dir().glob("*.toml"))}
+    return {path.stem: path for path in sorted(studies_dir().glob("*.toml"))}
 
 
 def find_spec(name: str) -> Path:

@@ -7,6 +7,7 @@ parameters) at h_i = l_i = 10 d_p: the session's `dry_collapse` fixture (tests/c
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -17,8 +18,10 @@ from typer.testing import CliRunner
 import cfdem_collapse
 from cfdem_collapse.analysis.series import grains
 from cfdem_collapse.case.paths import DUMP_DIR
+from cfdem_collapse.case.render import dem_plan
 from cfdem_collapse.cli import app
 from cfdem_collapse.output.dumps import read_frames
+from cfdem_collapse.output.packing_log import packed_column
 from cfdem_collapse.scene.definition import Scene
 
 
@@ -49,6 +52,9 @@ def test_outputs_and_manifest(case: Path, scene: Scene, series: pd.DataFrame) ->
     assert "openfoam" not in manifest["versions"]  # a dry scene runs no OpenFOAM utility
     assert [c["name"] for c in manifest["commands"]] == ["packing", "release"]
     assert all(c["exit_status"] == 0 and c["wall_time"] > 0 for c in manifest["commands"])
+    # one LIGGGHTS process per command: its CPU time is at most its wall time
+    assert all(0 < c["cpu_time"] <= c["wall_time"] + 0.5 for c in manifest["commands"])
+    assert manifest["cpu_time"] == pytest.approx(sum(c["cpu_time"] for c in manifest["commands"]))
     assert not (case / "CFD").exists()  # a dry scene gets no fluid mesh
 
 
@@ -61,11 +67,27 @@ def test_packing_is_a_column_of_the_right_size(case: Path, scene: Scene) -> None
     volume = np.sum(4 / 3 * np.pi * first["radius"] ** 3)
     solid_fraction = volume / (scene.l_i * scene.h_i * scene.size[2])
     assert 0.50 < solid_fraction < 0.64  # J19: ~0.56
+    column = packed_column(case)  # what the packing log reports is what the release run starts from
+    assert column is not None and column.grains == len(first)
+    assert column.phi == pytest.approx(solid_fraction, rel=1e-6)
     assert np.abs(first["vx"]).max() < 1e-6  # released from rest
     # Base grains never move.
     base = [f.select(f["type"] == 2) for f in read_frames(case / DUMP_DIR)]
     if len(base[0]):
         assert np.array_equal(base[0]["x"], base[-1]["x"])
+
+
+def test_packing_stops_once_at_rest(case: Path, scene: Scene) -> None:
+    """Settling ends when the rms grain speed is below REST_SPEED_FRACTION sqrt(g d_p), before its cap."""
+    plan = dem_plan(scene)
+    log = (case / "logs" / "packing.log").read_text()
+    settled = re.search(r"^SETTLED ke=(\S+) steps=(\d+)", log, re.MULTILINE)
+    relaxed = re.search(r"^RELAXED ke=(\S+) steps=(\d+)", log, re.MULTILINE)
+    assert settled and relaxed
+    assert plan.n_settle_min_steps < int(settled.group(2)) < plan.n_settle_steps
+    assert int(relaxed.group(2)) - int(settled.group(2)) < plan.n_relax_steps
+    column_mass = scene.particles.rho_p * packed_column(case).phi * scene.l_i * scene.h_i * scene.size[2]
+    assert float(relaxed.group(1)) < 0.5 * column_mass * plan.rest_speed**2
 
 
 def test_particle_count_conserved(series: pd.DataFrame) -> None:
@@ -82,7 +104,9 @@ def test_top_falls(series: pd.DataFrame, scene: Scene) -> None:
     y_t = series["y_t"].to_numpy()
     assert y_t[0] == pytest.approx(scene.h_i, abs=scene.d_p)
     assert y_t[-1] < y_t[0] - scene.d_p  # the column top comes down by more than a grain
-    assert np.all(np.diff(y_t) < scene.d_p)  # and never climbs back up by a grain
+    # and never climbs back by more than the measure's own step: the top is the highest grain in the dense
+    # cells at the wall (series.profile), whose top cell (PROFILE_DY = 1 d_p) flips as grains rattle
+    assert np.all(np.diff(y_t) < 1.5 * scene.d_p)
 
 
 def test_energy_rises_then_dissipates_below_potential(series: pd.DataFrame) -> None:

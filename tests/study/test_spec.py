@@ -98,11 +98,11 @@ def test_unknown_reference_and_duplicate_ids() -> None:
 
 def test_shipped_specs_parse_and_expand() -> None:
     specs = shipped_specs()
-    assert "accuracy_cost" in specs
+    assert {"accuracy_cost_free-fall", "accuracy_cost_inertial"} <= set(specs)
     for path in specs.values():
         members = expand(load_spec(path))
         assert members and all(m.scene is not None for m in members)
-    assert find_spec("accuracy_cost") == specs["accuracy_cost"]
+    assert find_spec("accuracy_cost_inertial") == specs["accuracy_cost_inertial"]
     with pytest.raises(StudyError, match="collapse study list"):
         find_spec("no-such-study")
 

@@ -14,13 +14,18 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from cfdem_collapse.errors import StudyError
+from cfdem_collapse.scene import presets
+from cfdem_collapse.scene.presets import Size
+from cfdem_collapse.scene.scaling import Regime
+from cfdem_collapse.study.fidelity import choose, fidelity_scene
 from tests.study.conftest import INVALID
 
 COLLAPSE = str(Path(sys.executable).with_name("collapse"))
 VALID = ["FM-r6-E2.5e6-s1", "FM-r6-E2.5e6-s2", "FM-r6-E5e6-s1", "FM-r6-E5e6-s2"]
 JOBS = str(min(2, len(os.sched_getaffinity(0))))
 #: Columns that must agree between two runs of the same members (same seeds, same rank count).
-NUMBERS = ["grains", "dem_steps", "runout", "top", "t_arrest", "peak_Ekx_p", "t_peak_Ekx_p", "peak_Eky_p",
+NUMBERS = ["grains", "phi", "dem_steps", "runout", "top", "t_arrest", "peak_Ekx_p", "t_peak_Ekx_p", "peak_Eky_p",
            "t_peak_Eky_p", "max_diff_runout", "max_diff_top"]  # fmt: skip
 
 
@@ -115,8 +120,37 @@ def test_metrics_are_physical(local_study: tuple[Path, dict, str]) -> None:
     assert ref["max_diff_runout"] == 0 and ref["reference"] == VALID[0]
     assert (table.loc[VALID[1:], "max_diff_runout"] > 0).all()  # other seeds pack differently
     assert (table["wall_packing"] > 0).all() and (table["wall_release"] > 0).all()
+    assert ((table["phi"] > 0.45) & (table["phi"] < 0.64)).all()  # packed, below random close packing
     parquet = pd.read_parquet(study / "study.parquet").set_index("id")
     pd.testing.assert_series_equal(parquet.loc[VALID, "runout"], table["runout"], check_names=False)
+
+
+def test_accuracy_and_fidelity_choose_the_cheapest_member_within_the_tolerance(
+    local_study: tuple[Path, dict, str],
+) -> None:
+    study, _, _ = local_study
+    analyzed = collapse("study", "analyze", str(study))
+    assert analyzed.returncode == 0, analyzed.stderr
+    assert "of FM-r6-E2.5e6-s1:" in analyzed.stdout or "no member is within 5%" in analyzed.stdout
+    table = pd.read_csv(study / "study.csv").set_index("id").loc[VALID]
+    ref = table.loc[VALID[0]]
+    assert ref["error"] == 0 and ref["cost_fraction"] == 1 and ref["pareto"]  # nothing has a smaller error
+    assert (table.loc[VALID[1:], "error"] > 0).all()
+    cheapest = table["cost_fraction"].idxmin()
+    assert table.loc[cheapest, "pareto"]  # nothing is cheaper
+    assert choose(study, 0.0).member == VALID[0]  # only the reference itself is exact
+    loose = choose(study, 10.0)
+    assert loose.member == cheapest and loose.cost_fraction == pytest.approx(table.loc[cheapest, "cost_fraction"])
+    with pytest.raises(StudyError, match="no member is within"):
+        choose(study, -1.0)
+    # the choice carries to another size as h_i / d_p and E relative to the preset's
+    small = fidelity_scene(Regime.FREE_FALL, Size.S, loose)
+    preset = presets.preset(Regime.FREE_FALL, Size.S, 6)
+    assert small.column == preset.column and small.d_p == preset.d_p
+    expected = {"FM-r6-E2.5e6": 2.5e6, "FM-r6-E5e6-": 5e6}
+    e_m = next(v for k, v in expected.items() if loose.member.startswith(k))
+    assert small.particles.youngs_modulus == pytest.approx(preset.particles.youngs_modulus * e_m / 2.5e8)
+    assert (study / "figures" / "accuracy_cost.png").stat().st_size > 10_000
 
 
 def test_slurm_gives_the_local_numbers(

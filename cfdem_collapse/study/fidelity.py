@@ -1,0 +1,95 @@
+"""`collapse run --regime R --size S --fidelity 5pct`: the cheapest settings an accuracy-cost study found.
+
+A committed study (studies/results/accuracy_cost_<regime>/: its study.toml and study.csv, shipped in the
+wheel) gives each member's error against J19's setting and its CPU time (study/accuracy.py). The cheapest
+member within the tolerance is chosen, and its varied settings are carried to the requested size: they are
+dimensionless (h_i / d_p, cells in d_p, DEM steps per CFD step, domain in d_p), except the Young's modulus,
+which is carried as its ratio to the preset's (the presets keep E / (rho_p g d_p) of J19 across sizes,
+scaling.similar_youngs_modulus), so the setting keeps its meaning for L, M and S alike (J19 section 2.3).
+The study's [set] fields are its conditions, not settings, and are not carried.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from cfdem_collapse.errors import SceneError, StudyError
+from cfdem_collapse.scene import presets
+from cfdem_collapse.scene.definition import Scene
+from cfdem_collapse.scene.presets import Size
+from cfdem_collapse.scene.scaling import Regime, similar_youngs_modulus
+from cfdem_collapse.study.accuracy import cheapest_within
+from cfdem_collapse.study.members import apply_overrides, expand
+from cfdem_collapse.study.spec import PRESET_AXES, load_spec, studies_dir
+
+_LEVEL = re.compile(r"^(\d+(?:\.\d+)?)pct$")
+E_FIELD = "particles.youngs_modulus"
+
+
+def parse_level(text: str) -> float:
+    """'5pct' -> 0.05 (the error allowed, as a fraction of the reference's runout)."""
+    match = _LEVEL.match(text)
+    if not match or not 0 < float(match.group(1)) < 100:
+        raise SceneError(f"--fidelity = {text!r}: write the error allowed as <N>pct, 0 < N < 100 (e.g. 5pct)")
+    return float(match.group(1)) / 100
+
+
+def results_for(regime: Regime) -> Path:
+    """The committed accuracy-cost study of a regime."""
+    return studies_dir() / "results" / f"accuracy_cost_{regime.value}"
+
+
+@dataclass(frozen=True)
+class Fidelity:
+    """The member a study chose, where it comes from, and its settings."""
+
+    study: Path
+    member: str
+    error: float
+    cost_fraction: float
+    resolution: int
+    youngs_factor: float  # the member's E over its preset's
+    fields: dict[str, Any]  # other varied scene fields (dimensionless)
+
+    def describe(self) -> str:
+        settings = [f"h_i/d_p = {self.resolution}", f"E x {self.youngs_factor:.3g}"]
+        settings += [f"{k} = {v}" for k, v in self.fields.items()]
+        return (
+            f"--fidelity: {', '.join(settings)} from member {self.member} of {self.study / 'study.csv'} "
+            f"(error {self.error:.1%} of the reference's runout, CPU time {self.cost_fraction:.1%} of the reference's)"
+        )
+
+
+def choose(study: Path, tolerance: float) -> Fidelity:
+    """The cheapest member of the study folder `study` (study.toml + study.csv) within `tolerance`."""
+    table_path, spec_path = study / "study.csv", study / "study.toml"
+    if not table_path.is_file() or not spec_path.is_file():
+        raise StudyError(f"{study}: no committed accuracy-cost study (study.toml and study.csv) to choose from")
+    best = cheapest_within(pd.read_csv(table_path), tolerance)
+    spec = load_spec(spec_path)
+    member = next(m for m in expand(spec) if m.id == best["id"])
+    assert member.scene is not None
+    resolution = int(member.values.get("resolution", spec.base.resolution or presets.DEFAULT_RESOLUTION))
+    preset_e = similar_youngs_modulus(presets.E_REF, presets.D_REF, member.scene.d_p)  # as presets.preset does
+    fields = {k: v for k, v in member.values.items() if k not in (*PRESET_AXES, E_FIELD)}
+    return Fidelity(
+        study=study,
+        member=member.id,
+        error=float(best["error"]),
+        cost_fraction=float(best["cost_fraction"]),
+        resolution=resolution,
+        youngs_factor=member.scene.particles.youngs_modulus / preset_e,
+        fields=fields,
+    )
+
+
+def fidelity_scene(regime: Regime, size: Size, choice: Fidelity) -> Scene:
+    """The preset (regime, size) at the chosen settings."""
+    scene = presets.preset(regime, size, choice.resolution)
+    youngs = {E_FIELD: scene.particles.youngs_modulus * choice.youngs_factor}
+    return apply_overrides(scene, {**youngs, **choice.fields})
