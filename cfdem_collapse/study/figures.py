@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from cfdem_collapse.analysis import phase_diagram  # noqa: E402
 from cfdem_collapse.analysis.series import normalized  # noqa: E402
 from cfdem_collapse.study.accuracy import FIDELITY_TOLERANCE  # noqa: E402
 from cfdem_collapse.study.collect import read_series  # noqa: E402
@@ -87,4 +88,6 @@ def draw(study: Path, states: list[MemberState], reference: str | None, table: p
     paths = [curves(study, states, reference, out / "curves.png"), cost(table, out / "cost.png")]
     if "error" in table:
         paths.append(accuracy_cost(table, FIDELITY_TOLERANCE, out / "accuracy_cost.png"))
+    scenes = [s.member.scene for s in states if s.member.scene is not None]
+    paths.append(phase_diagram.draw(out / "phase_diagram.png", scenes, replace=True))  # J19 Fig. 1, members marked
     return paths
