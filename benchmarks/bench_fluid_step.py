@@ -10,6 +10,9 @@ step, as alpha, Ksl and Us do between coupling steps. Prints ms/step (median ove
 first 5) as wall time and as CPU time of this process (the machine may be shared: CPU time is what
 the step costs), the new solver's split (momentum predictor / pressure solves / the rest of the
 correctors), the CG iterations per corrector, and the largest differences of U and p between the two.
+Both solve tightly (controls.TIGHT, 2 correctors). A third run solves as the coupler's engine does, to
+the rendered case's system/fvSolution (cfdemSolverPiso's: 4 correctors, p tolerance 1e-7 relTol 0.05,
+pFinal relTol 0, U 1e-7): its cost, and its differences to the tight solve.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_fluid_step.py [--steps 200]
 """
@@ -23,8 +26,10 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import argparse
+import shutil
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -32,7 +37,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the tests package, for the reference solver
 
+from cfdem_collapse.case.render import render_case  # noqa: E402
 from cfdem_collapse.coupler import fluid as fluid_mod  # noqa: E402
+from cfdem_collapse.coupler.fluid.controls import from_fv_solution  # noqa: E402
+from cfdem_collapse.scene import presets  # noqa: E402
 from tests.coupler import csr_reference_fluid as reference_mod  # noqa: E402
 
 MESHES = [(25, 14, 5), (75, 40, 5)]
@@ -60,10 +68,10 @@ def inputs(shape, n_steps: int, seed: int = 0):
     return h, out
 
 
-def run(mod, shape, n_steps: int):
+def run(mod, shape, n_steps: int, **options):
     """(solver, last report, wall times, CPU times, reports) of n_steps steps."""
     h, steps = inputs(shape, n_steps)
-    solver = mod.FluidSolver(shape, h, NU, RHO, DT, mod.Boundaries.scene_box(), ddt_alpha=False)
+    solver = mod.FluidSolver(shape, h, NU, RHO, DT, mod.Boundaries.scene_box(), ddt_alpha=False, **options)
     wall, cpu, reports = [], [], []
     for a, a0, k, us in steps:
         t0, c0 = time.perf_counter(), time.process_time()
@@ -78,10 +86,19 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=200)
     args = ap.parse_args()
+    case = Path(tempfile.mkdtemp()) / "IM"
+    render_case(presets.preset("inertial", "M", 10), case)
+    case_controls = from_fv_solution(case / "CFD/system/fvSolution")
+    shutil.rmtree(case.parent)
     for shape in MESHES:
         res = {}
-        for name, mod in (("matrix-free", fluid_mod), ("reference", reference_mod)):
-            solver, rep, wall, cpu, reports = run(mod, shape, args.steps)
+        runs = (
+            ("matrix-free", fluid_mod, {}),
+            ("reference", reference_mod, {}),
+            ("case fvSol.", fluid_mod, {"controls": case_controls}),
+        )
+        for name, mod, options in runs:
+            solver, rep, wall, cpu, reports = run(mod, shape, args.steps, **options)
             res[name] = (solver, statistics.median(wall[5:]), statistics.median(cpu[5:]))
             print(
                 f"{name:11s} {shape[0]}x{shape[1]}x{shape[2]} ({np.prod(shape)} cells): "
@@ -90,19 +107,20 @@ def main() -> None:
                 f"continuity {rep.continuity_error:.2e}",
                 flush=True,
             )
-            if name == "matrix-free":
+            if mod is fluid_mod:
                 split = [statistics.median(getattr(r, f) for r in reports[5:]) * 1e3 for f in SPLIT]
                 print(
                     "            wall split: " + ", ".join(f"{f} {t:.2f} ms" for f, t in zip(SPLIT, split, strict=True))
                 )
-        (a, wa, ca), (b, wb, cb) = res["matrix-free"], res["reference"]
-        du = max(np.abs(a.uf[c] - b.uf[c]).max() for c in range(3))
-        umax = max(np.abs(b.uf[c]).max() for c in range(3))
-        dp = np.abs(a.p - b.p).max()
-        print(
-            f"    reference / matrix-free: wall {wb / wa:.2f}x, CPU {cb / ca:.2f}x; after {args.steps} steps "
-            f"max|dU| {du:.2e} (max|U| {umax:.2e}), max|dp| {dp:.2e} (max|p| {np.abs(b.p).max():.2e})"
-        )
+        for other, base in (("reference", "matrix-free"), ("matrix-free", "case fvSol.")):
+            (a, wa, ca), (b, wb, cb) = res[base], res[other]
+            du = max(np.abs(a.uf[c] - b.uf[c]).max() for c in range(3))
+            umax = max(np.abs(b.uf[c]).max() for c in range(3))
+            dp = np.abs(a.p - b.p).max()
+            print(
+                f"    {other} / {base}: wall {wb / wa:.2f}x, CPU {cb / ca:.2f}x; after {args.steps} steps "
+                f"max|dU| {du:.2e} (max|U| {umax:.2e}), max|dp| {dp:.2e} (max|p| {np.abs(b.p).max():.2e})"
+            )
 
 
 SPLIT = ("momentum_time", "pressure_time", "corrector_time")

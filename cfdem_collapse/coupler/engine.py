@@ -47,6 +47,7 @@ from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.coupler.dem_library import Liggghts
 from cfdem_collapse.coupler.exchange import Exchange
 from cfdem_collapse.coupler.fluid import Boundaries, FluidSolver, StepReport
+from cfdem_collapse.coupler.fluid.controls import from_fv_solution
 from cfdem_collapse.coupler.models import BoxMesh
 from cfdem_collapse.scene.definition import Scene
 
@@ -241,6 +242,7 @@ def run(case: Path) -> None:
             ctx.dt,
             Boundaries.scene_box(),
             ddt_alpha=False,
+            controls=from_fv_solution(paths.CasePaths(case).cfd / "system" / "fvSolution"),  # as cfdemSolverPiso
         )
     coupler = Coupler(fluid, mesh, ctx.rho_f, ctx.nu, ctx.alpha_min, comm, fluid_on_root=on_root)
     start = 0

@@ -140,7 +140,7 @@ def test_channel_startup_matches_pimplefoam(tmp_path: Path) -> None:
     bc = Boundaries.channel()
     case = _pimple_case(tmp_path / "channel", shape, h, nu, dt, n_steps, n_write, bc, g=(g, 0.0, 0.0))
     fc = FoamCase(case)
-    solver = FluidSolver(shape, h, nu, rho, dt, bc, convection="linear", n_correctors=2)
+    solver = FluidSolver(shape, h, nu, rho, dt, bc, convection="linear")
     f = np.zeros(shape + (3,))
     f[..., 0] = rho * g
     for k in range(1, n_steps + 1):
@@ -170,7 +170,7 @@ def test_developing_inflow_matches_pimplefoam(tmp_path: Path, scheme: str) -> No
     of_scheme = "limitedLinear 1" if scheme == "limitedLinear" else scheme
     case = _pimple_case(tmp_path / "inflow", shape, h, nu, dt, n_steps, n_write, bc, scheme=of_scheme)
     fc = FoamCase(case)
-    solver = FluidSolver(shape, h, nu, rho, dt, bc, convection=scheme, n_correctors=2)
+    solver = FluidSolver(shape, h, nu, rho, dt, bc, convection=scheme)
     errs = []
     for k in range(1, n_steps + 1):
         rep = solver.step()
@@ -465,7 +465,7 @@ def test_step_time(shape, record_property) -> None:
 
     rng = np.random.default_rng(0)
     h = 0.3 / shape[0]
-    solver = FluidSolver(shape, h, 1e-6, 1000.0, 1e-4, Boundaries.scene_box(), n_correctors=2)
+    solver = FluidSolver(shape, h, 1e-6, 1000.0, 1e-4, Boundaries.scene_box())
     xc = solver.cell_centres().reshape(shape + (3,))
     alpha = np.where(xc[..., 0] < 0.1, 0.42, 1.0) + 0.02 * rng.random(shape) * (xc[..., 0] < 0.1)
     ksl = 1e5 * (1 - alpha)

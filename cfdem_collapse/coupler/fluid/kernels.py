@@ -166,30 +166,64 @@ def off_diagonal_solve(S, b, x, out):
                 out[P] = (b[P] - _neighbour_sum(S, x, P)) / S.diag[P]
 
 
+@numba.njit(cache=True, inline="always")
+def _coefficient_sum(S, P):
+    """Row sum of S at P: diag + the six neighbour coefficients (S applied to a constant field of 1)."""
+    i, j, k = P
+    lo, up = S.lower, S.upper
+    return (
+        S.diag[P] + lo[0, i, j, k] + up[0, i, j, k] + lo[1, i, j, k] + up[1, i, j, k] + lo[2, i, j, k] + up[2, i, j, k]
+    )
+
+
 @numba.njit(cache=True)
-def jacobi(S, b, x, r, tol, max_sweeps):
-    """Jacobi sweeps x += (b - S x) / diag until ||b - S x||_2 < tol.
+def residual_and_norm_factor(S, b, x, r):
+    """r = b - S x; returns (sum |r|, OpenFOAM's normFactor) for the initial guess x (controls.py).
+
+    normFactor = sum |S x - S xbar| + sum |b - S xbar| + 1e-20 with xbar = mean(x), S xbar = xbar x row sum.
+    """
+    n0, n1, n2 = x.shape
+    xbar = np.mean(x)
+    total = 0.0
+    norm_factor = 1e-20
+    for i in range(n0):
+        for j in range(n1):
+            for k in range(n2):
+                P = (i, j, k)
+                ax = S.diag[P] * x[P] + _neighbour_sum(S, x, P)
+                a_xbar = xbar * _coefficient_sum(S, P)
+                r[P] = b[P] - ax
+                total += abs(r[P])
+                norm_factor += abs(ax - a_xbar) + abs(b[P] - a_xbar)
+    return total, norm_factor
+
+
+@numba.njit(cache=True)
+def jacobi(S, b, x, r, tolerance, rel_tol, max_sweeps):
+    """Jacobi sweeps x += (b - S x) / diag until OpenFOAM's normalised residual converges (controls.py).
 
     Returns the number of sweeps, or -1 if the residual fell by less than 10x in one sweep (after
     the second) or `max_sweeps` were not enough (the caller then uses a Krylov solver).
     """
     n0, n1, n2 = x.shape
+    total, norm_factor = residual_and_norm_factor(S, b, x, r)
+    limit = max(tolerance, rel_tol * total / norm_factor) * norm_factor
     previous = np.inf
     for sweep in range(max_sweeps + 1):
-        norm = 0.0
-        for i in range(n0):
-            for j in range(n1):
-                for k in range(n2):
-                    P = (i, j, k)
-                    ri = b[P] - S.diag[P] * x[P] - _neighbour_sum(S, x, P)
-                    r[P] = ri
-                    norm += ri * ri
-        norm = np.sqrt(norm)
-        if norm < tol:
+        if sweep > 0:
+            total = 0.0
+            for i in range(n0):
+                for j in range(n1):
+                    for k in range(n2):
+                        P = (i, j, k)
+                        ri = b[P] - S.diag[P] * x[P] - _neighbour_sum(S, x, P)
+                        r[P] = ri
+                        total += abs(ri)
+        if total < limit:
             return sweep
-        if sweep == max_sweeps or (sweep >= 2 and norm > 0.1 * previous):
+        if sweep == max_sweeps or (sweep >= 2 and total > 0.1 * previous):
             return -1
-        previous = norm
+        previous = total
         for i in range(n0):
             for j in range(n1):
                 for k in range(n2):

@@ -12,6 +12,7 @@ import scipy.sparse.linalg as spla
 
 from . import grid, kernels, openfoam
 from .boundaries import Boundaries, Inlet, Outlet, Wall
+from .controls import TIGHT, SolverControls
 from .pressure import PressureSolver
 
 #: Convection schemes by name (fvSchemes div(phi,U)).
@@ -50,11 +51,10 @@ class FluidSolver:
     shape: (nx, ny, nz) cells; h: cell edge [m]; nu: kinematic viscosity [m^2/s];
     rho: fluid density [kg/m^3]; dt: time step [s]; boundaries: `Boundaries`.
     convection: "limitedLinear" (default), "linear" or "upwind".
-    n_correctors: PISO pressure correctors per step (cfdemSolverPiso tutorials: 4; pimpleFoam: 2).
     transpose: include div(eps nu dev2(T(grad U))) (explicit).
     ddt_alpha: include d(eps)/dt in the pressure equation (CFDEM's useDDTvoidfraction).
-    p_rtol/p_atol: CG tolerance on the pressure residual ||r||_2 (units 1/s);
-    u_rtol: relative tolerance of the momentum predictor, per component.
+    controls: when the pressure and momentum solves stop, and the PISO correctors per step
+    (`controls.SolverControls`; a case's from its system/fvSolution, `controls.from_fv_solution`).
 
     State: ``uf[c]`` face velocities (interstitial) of component c, ``p`` kinematic pressure,
     ``t`` time. ``u`` is the cell-centred (nx, ny, nz, 3) velocity for coupling.
@@ -70,12 +70,9 @@ class FluidSolver:
         boundaries: Boundaries | None = None,
         *,
         convection: str = "limitedLinear",
-        n_correctors: int = 2,
         transpose: bool = True,
         ddt_alpha: bool = True,
-        p_rtol: float = 1e-10,
-        p_atol: float = 1e-13,
-        u_rtol: float = 1e-12,
+        controls: SolverControls = TIGHT,
     ) -> None:
         if convection not in SCHEMES:
             raise ValueError(f"convection={convection!r}: not one of {sorted(SCHEMES)}")
@@ -89,10 +86,9 @@ class FluidSolver:
             if not self.per[d] and self.N[d] < 2:
                 raise ValueError(f"shape={shape}: non-periodic axis {d} needs at least 2 cells")
         self.convection = convection
-        self.n_correctors = int(n_correctors)
+        self.controls = controls
         self.transpose = transpose
         self.ddt_alpha = ddt_alpha
-        self.p_rtol, self.p_atol, self.u_rtol = p_rtol, p_atol, u_rtol
         self.t = 0.0
         self.n_cells = int(np.prod(self.N))
         #: face-grid shape of component c
@@ -371,19 +367,21 @@ class FluidSolver:
         return F, gamma, T
 
     def _solve_momentum(self, S: kernels.Stencil, b: np.ndarray, x: np.ndarray, r: np.ndarray) -> int:
-        """S x = b to ||r|| < u_rtol ||b|| (BiCGStab's rule, as scipy's); returns the iterations.
+        """S x = b to the `U` controls (OpenFOAM's normalised residual); returns the iterations.
 
         With CFL << 1 and dt << h^2/nu the matrix is strongly diagonally dominant and a few Jacobi
         sweeps converge; where they stall, Jacobi-preconditioned BiCGStab (scipy) takes over.
         """
-        bn = float(np.sqrt(np.sum(b * b)))
-        if bn == 0.0:  # as scipy: the solution of A x = 0
+        if not b.any():  # the solution of A x = 0
             x[...] = 0.0
             return 0
-        tol = self.u_rtol * bn
-        sweeps = kernels.jacobi(S, b, x, r, tol, MAX_JACOBI_SWEEPS)
+        until = self.controls.u
+        sweeps = kernels.jacobi(S, b, x, r, until.tolerance, until.rel_tol, MAX_JACOBI_SWEEPS)
         if sweeps >= 0:
             return int(sweeps)
+        # BiCGStab stops on ||r||_2; ||r||_1 <= sqrt(n) ||r||_2, so this bound meets the normalised one
+        total, norm_factor = kernels.residual_and_norm_factor(S, b, x, r)
+        tol = max(until.tolerance, until.rel_tol * total / norm_factor) * norm_factor / np.sqrt(b.size)
         A = kernels.as_csr(S)
         count = [0]
 
@@ -394,7 +392,7 @@ class FluidSolver:
             A,
             b.ravel(),
             x0=x.ravel(),
-            rtol=self.u_rtol,
+            rtol=0.0,
             atol=tol,
             M=sp.diags(1.0 / S.diag.ravel()),
             maxiter=500,
@@ -421,7 +419,7 @@ class FluidSolver:
         report.pressure_time += time.perf_counter() - t
         older, last = self._p_first
         p = self.p.copy()
-        for j in range(self.n_correctors):
+        for j in range(self.controls.n_correctors):
             for c in range(3):
                 kernels.off_diagonal_solve(self._stencils[c], self._b[c], self._u[c], self._hbya[c])
                 kernels.outlet_zero_gradient(c, self._hbya[c], g)
@@ -433,7 +431,7 @@ class FluidSolver:
             if j == 0 and older is not None and last is not None:  # extrapolate the last two steps
                 np.subtract(2.0 * last, older, out=p)
             t = time.perf_counter()
-            report.pressure_iterations.append(self._pressure.solve(self._rhs_p, p, self.p_rtol, self.p_atol))
+            report.pressure_iterations.append(self._pressure.solve(self._rhs_p, p, self.controls.pressure(j)))
             report.pressure_time += time.perf_counter() - t
             if j == 0:
                 self._p_first = (last, p.copy())

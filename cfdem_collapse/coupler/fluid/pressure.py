@@ -20,7 +20,8 @@ V-cycle:
 Written by hand: pyamg's smoothed aggregation needs a setup (~10x a V-cycle here) each time the
 matrix changes, and no library offers a matrix-free geometric multigrid for numba.
 
-CG (`pcg`) follows scipy.sparse.linalg.cg: it stops when ||r||_2 < max(atol, rtol ||b||_2).
+CG (`pcg`) is scipy.sparse.linalg.cg's iteration with OpenFOAM's stopping rule (controls.py): the
+normalised residual sum |r| / normFactor below `tolerance`, or below `rel_tol` x its initial value.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from .kernels import Stencil, _neighbour_sum, neighbour_table
+from .controls import Convergence
+from .kernels import Stencil, _neighbour_sum, neighbour_table, residual_and_norm_factor
 
 #: The coarsest level is solved directly once it has at most this many cells.
 MAX_COARSE_CELLS = 128
@@ -266,28 +268,21 @@ def _vcycle(H, b, out):
 
 
 @numba.njit(cache=True)
-def pcg(H, b, x, rtol, atol, maxiter, r, z, p, q):
-    """Solve S x = b (S = H's finest stencil) from the initial x; scipy's CG with the V-cycle.
+def pcg(H, b, x, tolerance, rel_tol, maxiter, r, z, p, q):
+    """Solve S x = b (S = H's finest stencil) from the initial x: CG with the V-cycle, OpenFOAM's stop.
 
     r, z, p, q: work arrays shaped as b. Returns (iterations, info): info 0 converged, 1 not.
     """
     S = _level(H, 0)
-    bn = np.sqrt(np.sum(b * b))
-    if bn == 0.0:
+    if not np.any(b):
         x[:] = 0.0
         return 0, 0
-    tol = max(atol, rtol * bn)
+    total, norm_factor = residual_and_norm_factor(S, b, x, r)
+    limit = max(tolerance, rel_tol * total / norm_factor) * norm_factor
     n0, n1, n2 = b.shape
-    rr = 0.0
-    for i0 in range(n0):
-        for i1 in range(n1):
-            for i2 in range(n2):
-                P = (i0, i1, i2)
-                r[P] = b[P] - S.diag[P] * x[P] - _neighbour_sum(S, x, P)
-                rr += r[P] * r[P]
     rho_prev = 1.0
     for it in range(maxiter):
-        if np.sqrt(rr) < tol:
+        if total < limit:
             return it, 0
         _vcycle(H, r, z)
         rho = 0.0
@@ -312,13 +307,13 @@ def pcg(H, b, x, rtol, atol, maxiter, r, z, p, q):
                     q[P] = v
                     pq += p[P] * v
         a = rho / pq
-        rr = 0.0
+        total = 0.0
         for i0 in range(n0):
             for i1 in range(n1):
                 for i2 in range(n2):
                     x[i0, i1, i2] += a * p[i0, i1, i2]
                     r[i0, i1, i2] -= a * q[i0, i1, i2]
-                    rr += r[i0, i1, i2] * r[i0, i1, i2]
+                    total += abs(r[i0, i1, i2])
         rho_prev = rho
     return maxiter, 1
 
@@ -335,12 +330,12 @@ class PressureSolver:
         """Rebuild the coarse levels after `self.stencil` changed."""
         rebuild(self.hierarchy)
 
-    def solve(self, b: np.ndarray, x: np.ndarray, rtol: float, atol: float, maxiter: int = 1000) -> int:
+    def solve(self, b: np.ndarray, x: np.ndarray, until: Convergence, maxiter: int = 1000) -> int:
         """Solve `self.stencil` x = b in place from the initial x; returns the CG iterations.
 
         Raises RuntimeError if CG does not converge in `maxiter` iterations.
         """
-        it, info = pcg(self.hierarchy, b, x, rtol, atol, maxiter, *self._work)
+        it, info = pcg(self.hierarchy, b, x, until.tolerance, until.rel_tol, maxiter, *self._work)
         if info != 0:
-            raise RuntimeError(f"pressure CG did not reach rtol={rtol:g}, atol={atol:g} in {maxiter} iterations")
+            raise RuntimeError(f"pressure CG did not reach {until} in {maxiter} iterations")
         return int(it)
