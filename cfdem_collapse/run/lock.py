@@ -7,8 +7,10 @@ then names run.lock; link fails if that name exists, so of two processes
 racing for it exactly one succeeds (and this holds on NFS too, where
 O_CREAT | O_EXCL did not always). A second run, `--resume` or `--force` finds the file and
 refuses, naming the holder. A lock is stale when it was taken on this host by
-a process that no longer exists (killed, machine rebooted): the next run
-takes it over and says so. A lock from another host cannot be checked from
+a process that no longer exists (killed, machine rebooted), or whose pid now
+belongs to another process (the record keeps the holder's boot id and start
+time from /proc, which a reused pid does not share): the next run takes it over
+and says so. A lock from another host cannot be checked from
 here (the case folder may be on a shared file system), so the message says how
 to clear it by hand. fcntl.flock would be released by the kernel on death,
 but is not reliable on NFS, where studies and clusters keep their cases; a
@@ -41,6 +43,28 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def process_identity(pid: int) -> str | None:
+    """Boot id and start time of a process (/proc/<pid>/stat field 22, clock ticks after boot).
+
+    With the host, this names one process for good: a pid is reused, boot id + start time are not.
+    None where /proc cannot tell (not Linux, or the process is gone).
+    """
+    try:
+        boot = Path("/proc/sys/kernel/random/boot_id").read_text().strip()
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    after_name = stat[stat.rindex(")") + 2 :].split()  # fields 3... (the command name may hold spaces)
+    return f"{boot}/{after_name[22 - 3]}"
+
+
+def _holds(pid: int, identity: object) -> bool:
+    """Whether the recorded holder still runs: its pid is alive and, where recorded, is the same process."""
+    if not _alive(pid):
+        return False
+    return identity is None or process_identity(pid) in (None, identity)
+
+
 def _holder(lock: Path) -> dict[str, object]:
     try:
         return dict(json.loads(lock.read_text()))
@@ -56,6 +80,7 @@ def _create(lock: Path) -> bool:
     record = {
         "host": socket.gethostname(),
         "pid": os.getpid(),
+        "process": process_identity(os.getpid()),
         "started": datetime.now(UTC).isoformat(timespec="seconds"),
         "command": sys.argv,
     }
@@ -90,7 +115,7 @@ def acquire(case: Path, notify: Callable[[str], None] = print) -> Path:
                 host=str(host),
                 pid=int(pid) if isinstance(pid, int) else None,
             )
-        if isinstance(pid, int) and _alive(pid):
+        if isinstance(pid, int) and _holds(pid, holder.get("process")):
             raise LockError(
                 f"{case} is being run by {who}: wait for it to end, or stop it (kill -INT {pid}) and resume",
                 path=lock,
@@ -103,7 +128,7 @@ def acquire(case: Path, notify: Callable[[str], None] = print) -> Path:
         except FileNotFoundError:
             continue  # another process took it over first: try again
         stale.unlink()
-        notify(f"{lock}: stale lock of {who} (that process is gone); taking it over")
+        notify(f"{lock}: stale lock of {who} (that process is gone, or its pid is another's now); taking it over")
     raise LockError(f"{lock}: could not take the lock (other processes keep taking it)", path=lock)
 
 

@@ -68,10 +68,10 @@ def dead_pid() -> int:
     return child.pid
 
 
-def write_lock(case: Path, host: str, pid: int) -> Path:
+def write_lock(case: Path, host: str, pid: int, **extra: object) -> Path:
     case.mkdir(parents=True, exist_ok=True)
     path = CasePaths(case).lock
-    path.write_text(json.dumps({"host": host, "pid": pid, "started": "2026-01-01T00:00:00+00:00"}))
+    path.write_text(json.dumps({"host": host, "pid": pid, "started": "2026-01-01T00:00:00+00:00", **extra}))
     return path
 
 
@@ -85,8 +85,18 @@ def test_stale_lock_is_taken_over(tmp_path: Path) -> None:
     assert not held.exists()
 
 
+def test_lock_of_a_reused_pid_is_stale(tmp_path: Path) -> None:
+    """The holder died and its pid went to another process: pid 1 is alive, but not the recorded process."""
+    assert lock.process_identity(os.getpid()) != lock.process_identity(1)
+    write_lock(tmp_path, socket.gethostname(), 1, process=lock.process_identity(os.getpid()))
+    messages: list[str] = []
+    with lock.case_lock(tmp_path, notify=messages.append):
+        assert len(messages) == 1 and "stale lock of pid 1 " in messages[0]
+
+
 def test_live_lock_refuses(tmp_path: Path) -> None:
-    write_lock(tmp_path, socket.gethostname(), os.getppid())  # a process that is alive
+    parent = lock.process_identity(os.getppid())  # a process that is alive, recorded as the lock records it
+    write_lock(tmp_path, socket.gethostname(), os.getppid(), process=parent)
     with pytest.raises(LockError, match=f"being run by pid {os.getppid()}") as info:
         lock.acquire(tmp_path)
     assert info.value.pid == os.getppid() and info.value.host == socket.gethostname()
