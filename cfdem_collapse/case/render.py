@@ -154,7 +154,7 @@ def dem_plan(scene: Scene) -> DemPlan:
         poisson_ratio=p.poisson_ratio,
         restitution=p.restitution,
         friction=p.friction,
-        friction_pour=p.friction,
+        friction_pour=p.friction if p.friction_pour is None else p.friction_pour,
         d_b=d_b,
         l_i=scene.l_i,
         h_i=scene.h_i,

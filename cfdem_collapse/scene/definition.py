@@ -62,6 +62,9 @@ class Particles:
     friction: float = 0.5
     restitution: float = 0.5
     d_b: float = 1.0  # base-particle diameter in units of d_p
+    #: Friction while the column is poured and settles (None: `friction`); the release uses `friction`.
+    #: More friction packs the column looser (J19's columns average a solid fraction of 0.56, section 5).
+    friction_pour: float | None = None
 
 
 @dataclass(frozen=True)
@@ -324,7 +327,7 @@ def validate(scene: Scene) -> None:
     for section, obj in (("column", c), ("domain", d), ("particles", p)):
         for f in dataclasses.fields(obj):
             value = getattr(obj, f.name)
-            if f.name != "sigma_d":
+            if f.name != "sigma_d" and value is not None:
                 _require(value > 0, f"{section}.{f.name}", value, "must be > 0")
     _require(0 <= p.sigma_d < 0.4, "particles.sigma_d", p.sigma_d, "must be in [0, 0.4)")
     _require(p.poisson_ratio < 0.5, "particles.poisson_ratio", p.poisson_ratio, "must be < 0.5")

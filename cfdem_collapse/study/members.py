@@ -26,6 +26,7 @@ LABELS = {
     "column.l_i": "l",
     "particles.d_p": "d",
     "particles.friction": "mu",
+    "particles.friction_pour": "mupour",
     "particles.restitution": "e",
     "fluid.mu_f": "muf",
     "fluid.rho_f": "rhof",

@@ -2,14 +2,16 @@
 
 Per member (study.csv's metrics): which partial energy peaks higher (J19 Fig. 8: E_kx^p > E_ky^p in the
 free-fall and inertial regimes, E_ky^p > E_kx^p in the viscous one) and the arrest time in its regime's
-time unit (J19: ~3.5 t_F dry, ~2.5 t_I inertial). Across regimes, for members that share the resolution,
-grain size and Young's modulus: the peak E_kx^p/E_0 of each immersed regime over the free-fall one's (J19
-Fig. 8: about one half for the inertial regime).
+time unit (J19: ~3.5 t_F dry, ~2.5 t_I inertial). Across regimes, where the study varies `regime`: each
+member's peak E_kx^p/E_0 over that of its free-fall partner, the member with the same values of every
+other axis (J19 Fig. 8: about one half for the inertial regime).
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -25,11 +27,21 @@ EXPECTED = {
 }
 
 
+def _partner(values: dict[str, Any]) -> str:
+    """A key of the member's values with the regime set to free-fall (the member it is compared with)."""
+    return repr(sorted({**values, "regime": Regime.FREE_FALL.value}.items()))
+
+
 def signatures(table: pd.DataFrame, states: list[MemberState]) -> pd.DataFrame:
     """One row per finished member: regime, h_i/d_p, d_p, E, the higher peak (J19's and ours), arrest times,
-    and peak_Ekx_p over the free-fall member's of the same h_i/d_p, d_p and E (NaN where there is none)."""
+    and peak_Ekx_p over its free-fall partner's (NaN where the study does not vary the regime)."""
     rows = []
     metrics = table.set_index("id")
+    dry = {
+        _partner(s.member.values): metrics.loc[s.member.id, "peak_Ekx_p"]
+        for s in states
+        if s.state is State.FINISHED and s.member.values.get("regime") == Regime.FREE_FALL.value
+    }
     for s in states:
         scene = s.member.scene
         if s.state is not State.FINISHED or scene is None:
@@ -42,17 +54,10 @@ def signatures(table: pd.DataFrame, states: list[MemberState]) -> pd.DataFrame:
             "peak_Ekx_p": m["peak_Ekx_p"], "peak_Eky_p": m["peak_Eky_p"],
             "higher_peak": "Ekx_p" if m["peak_Ekx_p"] > m["peak_Eky_p"] else "Eky_p",
             "J19_higher_peak": expected_peak, "t_arrest": m["t_arrest"], "J19_t_arrest": expected_arrest,
+            "Ekx_peak_over_free_fall": m["peak_Ekx_p"] / dry.get(_partner(s.member.values), math.nan)
+            if "regime" in s.member.values else math.nan,
         })  # fmt: skip
-    out = pd.DataFrame(rows)
-    if out.empty:
-        return out
-    key = ["resolution", "d_p", "youngs_modulus"]
-    dry = out[out["regime"] == Regime.FREE_FALL.value].set_index(key)["peak_Ekx_p"]
-    out["Ekx_peak_over_free_fall"] = [
-        row.peak_Ekx_p / dry[k] if (k := (row.resolution, row.d_p, row.youngs_modulus)) in dry.index else float("nan")
-        for row in out.itertuples()
-    ]
-    return out
+    return pd.DataFrame(rows)
 
 
 def analyze(study: Path, table: pd.DataFrame, states: list[MemberState]) -> list[Path]:
