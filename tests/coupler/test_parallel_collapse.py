@@ -61,9 +61,10 @@ def test_collapse_on_two_ranks_keeps_every_grain_and_follows_one_rank(tmp_path: 
     assert np.abs(two["y_t"] - one["y_t"]).max() < 0.1 * d_p
     energy_1, energy_2 = (s[["Ekx_p", "Eky_p"]].sum(axis=1) for s in (one, two))
     assert energy_2.to_numpy() == pytest.approx(energy_1.to_numpy(), rel=0.01, abs=1e-4 * one["E0"].iloc[-1])
-    # the recorded CPU time is the ranks' (mpirun itself idles): wait4 counts the children mpirun reaped
-    coupler = json.loads((cases[2] / "manifest.json").read_text())["commands"][-1]
-    assert coupler["name"] == "coupler" and coupler["cpu_time"] > 0.5 * coupler["wall_time"]
+    # the recorded CPU time is the ranks' (mpirun itself idles): wait4 counts the children mpirun reaped, so
+    # two ranks sharing the one-rank run's work record at least about its CPU time
+    cpu = {n: json.loads((case / "manifest.json").read_text())["commands"][-1]["cpu_time"] for n, case in cases.items()}
+    assert cpu[2] > 0.5 * cpu[1] > 0
 
 
 def test_builtin_np_launches_mpirun_and_refuses_more_ranks_than_z_cells(tmp_path: Path) -> None:

@@ -48,7 +48,7 @@ def wait_until(condition, timeout: float, what: str) -> None:
     deadline = time.time() + timeout
     while not condition():
         assert time.time() < deadline, f"timed out waiting for {what}"
-        time.sleep(0.1)
+        time.sleep(0.02)
 
 
 def finished(study: Path) -> set[str]:
@@ -70,9 +70,8 @@ def local_study(mini_spec: Path, tmp_path_factory: pytest.TempPathFactory) -> tu
         text=True,
     )
 
-    def mid_run() -> bool:  # some finished, and every running member is packing (it starts over on resume)
-        running = [m for m in VALID if manifest(study, m).get("status") == "running"]
-        return bool(finished(study)) and bool(running) and all(in_packing(study, m) for m in running)
+    def mid_run() -> bool:  # some finished, and one is packing (it starts over on resume; one in release resumes)
+        return bool(finished(study)) and any(in_packing(study, m) for m in VALID)
 
     wait_until(mid_run, 300, "a finished member and a packing one")
     before = {m: manifest(study, m) for m in finished(study)}
