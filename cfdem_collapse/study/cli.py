@@ -95,7 +95,7 @@ def analyze(study_dir: Annotated[Path, typer.Argument(help="study folder")]) -> 
     written += signatures.analyze(study_dir, table, current)
     for path in [*written, *similarity.analyze(study_dir, current)]:
         out.print(f"wrote {path}")
-    if "error" in table:
+    if "error" in table and load_spec(study_dir / SPEC).reference:  # a reference the spec chose, not the default
         try:
             best = cheapest_within(table, FIDELITY_TOLERANCE)
         except StudyError as error:

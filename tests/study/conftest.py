@@ -16,6 +16,7 @@ from tests.study import slurm_cluster
 MINI_SPEC = """\
 name = "mini"
 description = "four tiny dry members (two E x two seeds) and an invalid one"
+reference = "FM-r6-E2.5e6-s1"
 
 [base]
 regime = "free-fall"
