@@ -11,6 +11,7 @@ output unless it exits 0.
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -23,6 +24,12 @@ from cfdem_collapse.run.solver_env import run_foam
 
 #: The `collapse` entry point of the environment running the tests.
 COLLAPSE = Path(sys.executable).with_name("collapse")
+
+
+def interruptible(argv: list[str], **options) -> subprocess.Popen[str]:
+    """Popen for a process a test stops with SIGINT (Ctrl-C): SIGINT at its default in the child, whatever
+    the test run inherited (a shell starts background jobs with SIGINT ignored, and Python then keeps it so)."""
+    return subprocess.Popen(argv, text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL), **options)
 
 
 def collapse(

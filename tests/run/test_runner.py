@@ -18,7 +18,7 @@ from cfdem_collapse.case.render import dem_plan, render_case
 from cfdem_collapse.cli import app
 from cfdem_collapse.output.dumps import read_frames
 from cfdem_collapse.scene import presets
-from tests.conftest import collapse
+from tests.conftest import COLLAPSE, collapse, interruptible
 
 
 def tiny_scene():
@@ -87,8 +87,7 @@ def test_solver_failing_mid_run_reports_its_log_and_stays_resumable(packed: Path
 
 def test_interrupt_then_resume(packed: Path, tmp_path: Path) -> None:
     case = copy_case(packed, tmp_path / "interrupted")
-    exe = Path(sys.executable).with_name("collapse")
-    process = subprocess.Popen([str(exe), "run", str(case)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = interruptible([str(COLLAPSE), "run", str(case)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.time() + 300
     while not list((case / RESTART_DIR).glob("run.*.restart")) and time.time() < deadline:
         time.sleep(0.2)

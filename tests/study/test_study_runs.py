@@ -19,6 +19,7 @@ from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.presets import Size
 from cfdem_collapse.scene.scaling import Regime
 from cfdem_collapse.study.fidelity import choose, fidelity_scene
+from tests.conftest import interruptible
 from tests.study.conftest import INVALID
 
 COLLAPSE = str(Path(sys.executable).with_name("collapse"))
@@ -63,11 +64,10 @@ def local_study(mini_spec: Path, tmp_path_factory: pytest.TempPathFactory) -> tu
     the second run's output.
     """
     study = tmp_path_factory.mktemp("local") / "mini"
-    process = subprocess.Popen(
+    process = interruptible(
         [COLLAPSE, "study", "run", str(mini_spec), "--out", str(study), "--jobs", JOBS],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
-        text=True,
     )
 
     def mid_run() -> bool:  # some finished, and one is packing (it starts over on resume; one in release resumes)
