@@ -64,7 +64,7 @@ def cost(table: pd.DataFrame, path: Path) -> Path:
 
 def accuracy_cost(table: pd.DataFrame, tolerance: float, path: Path) -> Path:
     """Error against the reference (accuracy.py) over CPU time as a fraction of the reference's; Pareto front
-    joined, the tolerance drawn, every member labelled."""
+    joined, the tolerance drawn, every member labelled (errors below 0.01%, the reference's own, at 0.01%)."""
     done = table[table["state"] == State.FINISHED.value].sort_values("cost_fraction")
     fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
     ax.loglog(done["cost_fraction"], 100 * done["error"].clip(lower=1e-4), "o", color="0.6", label="member")
