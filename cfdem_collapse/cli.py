@@ -227,16 +227,15 @@ def run(
     dry_run: Annotated[bool, typer.Option("--dry-run", help="print the command sequence only; writes nothing")] = False,
 ) -> None:
     """Run a case folder, or render a preset first and run it."""
-    if fidelity is not None:
-        scene = _fidelity_scene(regime, size, resolution, fidelity, case, scene_file)
-        case = out_dir or Path("runs") / f"{scene.name}-{fidelity}"
-        rendered = (case / "scene.toml").exists()
-        if not rendered:
-            case_files(scene, case)
-    elif case is None:
-        resolution = resolution or presets.DEFAULT_RESOLUTION
-        scene = _scene(regime, size, resolution, scene_file)
-        case = out_dir or Path("runs") / f"{scene.name}-r{resolution}"
+    if fidelity is not None or case is None:
+        if fidelity is not None:
+            scene = _fidelity_scene(regime, size, resolution, fidelity, case, scene_file)
+            default = Path("runs") / f"{scene.name}-{fidelity}"
+        else:
+            resolution = resolution or presets.DEFAULT_RESOLUTION
+            scene = _scene(regime, size, resolution, scene_file)
+            default = Path("runs") / f"{scene.name}-r{resolution}"
+        case = out_dir or default
         rendered = (case / "scene.toml").exists()
         if not rendered:
             case_files(scene, case)  # renders in memory: refuses (CfdCaseError, ...) before anything is written
