@@ -43,15 +43,18 @@ def run(
     time_limit: Annotated[str | None, typer.Option("--time", help="slurm: sbatch --time per member")] = None,
     account: Annotated[str | None, typer.Option("--account", help="slurm: sbatch --account")] = None,
     wait: Annotated[bool, typer.Option("--wait/--no-wait", help="slurm: wait for the jobs to end")] = True,
+    reuse: Annotated[
+        list[Path] | None,
+        typer.Option("--reuse", help="another study folder: its finished runs of the same scenes are copied, not run"),
+    ] = None,
 ) -> None:
     """Run every member that is not finished (interrupted ones resume); then write study.csv/parquet."""
     path = find_spec(str(spec_file))
     spec = load_spec(path)
     study = out_dir or _default_out(path, spec.name)
     try:
-        final = run_study(
-            spec, study, executor, jobs, force, dry_run, SlurmOptions(partition, time_limit, account), wait, err
-        )
+        options = SlurmOptions(partition, time_limit, account)
+        final = run_study(spec, study, executor, jobs, force, dry_run, options, wait, err, reuse)
     except KeyboardInterrupt:
         raise typer.Exit(130) from None
     if dry_run:

@@ -28,9 +28,11 @@ ID_COLUMNS = ["id", "state", "note"]
 
 def _costs(manifest: dict[str, Any], member: Member) -> dict[str, Any]:
     """Wall and CPU time per stage (s; CPU of every rank, so a loaded machine does not inflate it), DEM and
-    CFD steps, ranks and engine."""
+    CFD steps, ranks, engine, and the run it was copied from if it was."""
     assert member.scene is not None
     row: dict[str, Any] = {"engine": manifest.get("engine"), "n_procs": member.scene.numerics.n_procs}
+    if "reused_from" in manifest:  # copied from another study (reuse.py): the costs are that run's
+        row["reused_from"] = manifest["reused_from"]
     for command in manifest.get("commands", []):
         for clock in ("wall", "cpu"):
             key = f"{clock}_{command['name']}"

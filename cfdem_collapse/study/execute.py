@@ -23,6 +23,7 @@ from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.study import slurm
 from cfdem_collapse.study.collect import study_table, write_table
 from cfdem_collapse.study.folder import (
+    INDEX,
     SPEC,
     MemberState,
     State,
@@ -39,9 +40,8 @@ from cfdem_collapse.study.folder import (
 )
 from cfdem_collapse.study.local import LocalExecutor, Task, check_jobs, default_jobs
 from cfdem_collapse.study.members import Member, expand
+from cfdem_collapse.study.reuse import check_sources, copy_in, find_sources
 from cfdem_collapse.study.spec import StudySpec
-
-INDEX = "members.json"
 
 
 class Executor(StrEnum):
@@ -182,8 +182,13 @@ def run_study(
     options: slurm.SlurmOptions | None = None,
     wait: bool = True,
     console: Console | None = None,
+    reuse: list[Path] | None = None,
 ) -> list[MemberState]:
-    """Bring every member of the study to finished; returns the members' states at the end."""
+    """Bring every member of the study to finished; returns the members' states at the end.
+
+    A member that has not started and whose run a study in `reuse` already made is copied from there
+    (reuse.py) instead of being run.
+    """
     console = console or Console(stderr=True)
     choices = [e.value for e in Executor]
     if executor not in choices:
@@ -191,15 +196,25 @@ def run_study(
     if executor == "slurm":
         path = path.resolve()  # the job script runs elsewhere, in the study folder: every path in it is absolute
     members = expand(spec)
+    reuse = reuse or []
+    check_sources(reuse, spec.engine)
     if dry_run:
         study = Study(path, spec.name, members, spec.reference, spec.engine)
         current = states(study) if (path / INDEX).exists() else [_fresh(m) for m in members]
+        copies = find_sources(current, reuse)
+        for member_id, source in copies.items():
+            console.print(f"{member_id}: copy the finished run {source.case}")
         for task in _tasks(study, current, force):
-            console.print(f"{task.member_id}: " + " && ".join(" ".join(argv) for argv in task.commands))
+            if task.member_id not in copies:
+                console.print(f"{task.member_id}: " + " && ".join(" ".join(argv) for argv in task.commands))
         return current
     prepare(spec, path, members)
     write_index(spec, path, members)
     study = open_study(path)
+    current = states(study)
+    for member_id, source in find_sources(current, reuse).items():
+        copy_in(path, member_id, source)
+        console.print(f"{member_id}: copied the finished run {source.case}")
     current = states(study)
     tasks = _tasks(study, current, force)
     if executor == "local":

@@ -1,6 +1,7 @@
 """A study folder and the state of its members.
 
     <study>/study.toml          the spec as given (a different spec is refused: choose another --out)
+    <study>/members.json        the members' ids, values and errors (execute.write_index)
     <study>/members/<id>/       ordinary case folders (`collapse run/analyze` work on them unchanged)
     <study>/logs/<id>.log       what `collapse run` and `collapse analyze` printed for the member
     <study>/logs/<id>.claim     who runs the member now: {"executor": "local", "host", "pid"} or
@@ -32,6 +33,7 @@ from cfdem_collapse.study.members import Member
 from cfdem_collapse.study.spec import StudySpec
 
 SPEC = "study.toml"
+INDEX = "members.json"
 SERIES = Path("post/series.csv")
 _PROGRESS = re.compile(r"^(\w+): t = ([-+0-9.eE]+) / ([-+0-9.eE]+) s \((\d+)%")
 

@@ -179,3 +179,60 @@ def test_slurm_gives_the_local_numbers(
     ours = pd.read_csv(study / "study.csv").set_index("id").loc[VALID, NUMBERS]
     local = pd.read_csv(local_study[0] / "study.csv").set_index("id").loc[VALID, NUMBERS]
     pd.testing.assert_frame_equal(ours, local)
+
+
+#: The mini study's E = 2.5e6 members under other ids (E set, not varied), and a seed it has not run.
+REUSE_SPEC = """\
+name = "mini-reuse"
+description = "two members that the mini study ran already, one it did not"
+reference = "FM-r6-s1"
+
+[base]
+regime = "free-fall"
+size = "M"
+resolution = 6
+
+[set]
+numerics.end_time = 0.14
+numerics.n_frames = 14
+particles.youngs_modulus = 2.5e6
+
+[[members]]
+numerics.seed = 1
+
+[[members]]
+numerics.seed = 2
+"""
+SAME_RUNS = {"FM-r6-s1": "FM-r6-E2.5e6-s1", "FM-r6-s2": "FM-r6-E2.5e6-s2"}
+
+
+def test_a_study_copies_the_runs_another_study_made(local_study: tuple[Path, dict, str], tmp_path: Path) -> None:
+    source = local_study[0]
+    spec = tmp_path / "reuse.toml"
+    spec.write_text(REUSE_SPEC + "\n[[members]]\nnumerics.seed = 4\n")
+    dry = collapse("study", "run", str(spec), "--out", str(tmp_path / "dry"), "--reuse", str(source), "--dry-run")
+    assert dry.returncode == 0, dry.stderr
+    for ours, theirs in SAME_RUNS.items():
+        assert f"{ours}: copy the finished run {source / 'members' / theirs}" in dry.stderr
+    assert "FM-r6-s4: " in dry.stderr and " run " in dry.stderr.split("FM-r6-s4: ")[1]  # a new seed runs
+    assert not (tmp_path / "dry").exists()
+
+    spec.write_text(REUSE_SPEC)
+    study = tmp_path / "reuse"
+    reused = collapse("study", "run", str(spec), "--out", str(study), "--reuse", str(source))
+    assert reused.returncode == 0, reused.stderr
+    assert "0 to run" in reused.stderr
+    ours = pd.read_csv(study / "study.csv").set_index("id")
+    theirs = pd.read_csv(source / "study.csv").set_index("id").loc[list(SAME_RUNS.values())]
+    theirs = theirs.rename(index={origin: member for member, origin in SAME_RUNS.items()})
+    assert (ours["state"] == "finished").all()
+    numbers = [c for c in NUMBERS if not c.startswith("max_diff")] + ["cpu_time"]
+    pd.testing.assert_frame_equal(ours[numbers], theirs[numbers], check_dtype=False)  # theirs has a NaN row
+    for member, origin in SAME_RUNS.items():  # a full copy that says where it came from
+        assert ours.loc[member, "reused_from"] == str((source / "members" / origin).resolve())
+        assert not (study / "members" / member / "post" / "series.csv").samefile(
+            source / "members" / origin / "post" / "series.csv"
+        )
+
+    wrong = collapse("study", "run", str(spec), "--out", str(study), "--reuse", str(tmp_path))
+    assert wrong.returncode != 0 and f"--reuse {tmp_path}: not a study folder" in wrong.stdout + wrong.stderr
