@@ -14,7 +14,7 @@ from cfdem_collapse.analysis.series import normalized  # noqa: E402
 from cfdem_collapse.scene.definition import Scene  # noqa: E402
 from cfdem_collapse.scene.scaling import Regime  # noqa: E402
 
-_TIME_LABEL = {Regime.FREE_FALL: "$t/t_F$", Regime.INERTIAL: "$t/t_I$", Regime.VISCOUS: "$t/t_V$"}
+TIME_LABEL = {Regime.FREE_FALL: "$t/t_F$", Regime.INERTIAL: "$t/t_I$", Regime.VISCOUS: "$t/t_V$"}
 
 
 def _with_inset(main_x, main_y, inset_x, inset_y, xlabel, ylabel, inset_ylabel, title, path: Path) -> Path:
@@ -37,7 +37,7 @@ def draw(series: pd.DataFrame, profiles: pd.DataFrame, scene: Scene, out_dir: Pa
     """Front position (Fig. 7a-c), top height (Fig. 7d-f), energies (Fig. 8) and deposit profiles."""
     out_dir.mkdir(parents=True, exist_ok=True)
     norm = normalized(series, scene)
-    tlabel = _TIME_LABEL[scene.regime]
+    tlabel = TIME_LABEL[scene.regime]
     title = f"{scene.name}: h_i = {scene.column.h_i:g} d_p, d_p = {scene.d_p * 1e3:g} mm"
     paths = [
         _with_inset(

@@ -24,6 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from cfdem_collapse.analysis.figures import TIME_LABEL  # noqa: E402
 from cfdem_collapse.analysis.series import normalized  # noqa: E402
 from cfdem_collapse.analysis.snapshots import FIG3_INSTANTS  # noqa: E402
 from cfdem_collapse.scene.definition import Scene  # noqa: E402
@@ -33,7 +34,6 @@ from cfdem_collapse.study.folder import MemberState, State, member_dir  # noqa: 
 
 GRID_POINTS = 200
 QUANTITIES = {"x_f": "runout", "y_t": "top"}
-_TIME = {Regime.FREE_FALL: "t/t_F", Regime.INERTIAL: "t/t_I", Regime.VISCOUS: "t/t_V"}
 
 
 @dataclass(frozen=True)
@@ -116,7 +116,7 @@ def draw_curves(runs: list[Run], path: Path) -> Path:
                 (line,) = ax.plot(t, mean, label=_label(d_p, group))
                 if len(group) > 1:
                     ax.fill_between(t, curves.min(axis=0), curves.max(axis=0), color=line.get_color(), alpha=0.25)
-            ax.set_xlabel(f"${_TIME[regime]}$")
+            ax.set_xlabel(TIME_LABEL[regime])
             ax.set_ylabel(f"{name}: " + ("$(x_f - l_i)/l_i$" if column == "x_f" else "$(y_t - h_i)/h_i$"))
             ax.set_title(regime.value, fontsize=9)
             ax.legend(frameon=False, fontsize=7)
@@ -142,7 +142,7 @@ def draw_profiles(runs: list[Run], path: Path) -> Path:
                 run = group[0]
                 p = _nearest_profile(run, instant)
                 ax.step(p["x"] / run.scene.l_i, p["h"] / run.scene.h_i, where="post", lw=1.0, label=_label(d_p, [run]))
-            ax.set_title(f"{regime.value}: ${_TIME[regime]}$ = {instant:g}", fontsize=8)
+            ax.set_title(f"{regime.value}: {TIME_LABEL[regime]} = {instant:g}", fontsize=8)
             ax.set_xlabel("$x/l_i$")
             ax.set_ylabel("$h/h_i$")
             ax.set_xlim(0, None)
@@ -164,7 +164,7 @@ def draw_energies(runs: list[Run], path: Path) -> Path:
             eky = np.mean([_on_grid(r, "Eky_p", t) for r in group], axis=0)
             (line,) = ax.plot(t, ekx, label=_label(d_p, group))
             ax.plot(t, eky, "--", color=line.get_color())
-        ax.set_xlabel(f"${_TIME[regime]}$")
+        ax.set_xlabel(TIME_LABEL[regime])
         ax.set_ylabel("$E^p_{kx}/E_0$ (solid), $E^p_{ky}/E_0$ (dashed)")
         ax.set_title(regime.value, fontsize=9)
         ax.legend(frameon=False, fontsize=7)

@@ -236,3 +236,22 @@ def test_a_study_copies_the_runs_another_study_made(local_study: tuple[Path, dic
 
     wrong = collapse("study", "run", str(spec), "--out", str(study), "--reuse", str(tmp_path))
     assert wrong.returncode != 0 and f"--reuse {tmp_path}: not a study folder" in wrong.stdout + wrong.stderr
+
+
+def test_stiffness_compares_each_member_with_the_stiff_one_of_its_seed(local_study: tuple[Path, dict, str]) -> None:
+    from cfdem_collapse.study import stiffness
+    from cfdem_collapse.study.execute import open_study, states
+
+    study = local_study[0]
+    current = states(open_study(study))
+    rows = stiffness.table(study, current, pd.read_csv(study / "study.csv")).set_index("id")
+    pairs = {"FM-r6-E2.5e6-s1": "FM-r6-E5e6-s1", "FM-r6-E2.5e6-s2": "FM-r6-E5e6-s2"}  # same seed, E halved
+    assert set(rows.index) == set(pairs) | set(pairs.values())
+    for soft, stiff in pairs.items():
+        assert rows.loc[soft, "stiff"] == stiff and rows.loc[soft, "E_over_stiff"] == pytest.approx(0.5)
+        assert rows.loc[stiff, "runout_diff"] == 0 and rows.loc[stiff, "max_diff_runout"] == 0
+        assert rows.loc[soft, "max_diff_runout"] > 0  # a softer grain packs and flows a little differently
+        assert rows.loc[soft, "max_diff_runout"] >= abs(rows.loc[soft, "runout_diff"])  # the final one is included
+        assert rows.loc[soft, "cpu_over_stiff"] < 1  # a softer grain takes a longer step: cheaper
+    figure = stiffness.draw(study, current, study / "stiff.png")
+    assert figure.stat().st_size > 10_000
