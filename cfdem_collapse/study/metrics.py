@@ -24,6 +24,9 @@ ARREST_RUNOUT_TOLERANCE = 0.01
 #: below this fraction of its peak (J19 Fig. 8: two decades below the peak by t/t_F = 4); otherwise the run
 #: ended before the collapse did and the arrest time is not known (NaN).
 ARREST_ENERGY_FRACTION = 0.05
+#: A companion of the arrest time that one late grain cannot move: the time at which the front has covered this
+#: fraction of its final travel (x_f - l_i) (the issue's first IM measurements used it: 95% of the runout).
+TRAVEL_FRACTION = 0.95
 
 
 def arrest_time(t: np.ndarray, runout: np.ndarray, energy: np.ndarray) -> float:
@@ -37,13 +40,21 @@ def arrest_time(t: np.ndarray, runout: np.ndarray, energy: np.ndarray) -> float:
     return float(t[moving[-1] + 1]) if moving.size else float(t[0])
 
 
+def travel_time(t: np.ndarray, runout: np.ndarray, fraction: float = TRAVEL_FRACTION) -> float:
+    """First normalised time at which runout(t) >= fraction x runout(end) (NaN if the front never moved)."""
+    if runout[-1] <= 0:
+        return math.nan
+    return float(t[np.flatnonzero(runout >= fraction * runout[-1])[0]])
+
+
 def _peak(t: pd.Series, values: pd.Series) -> tuple[float, float]:
     i = int(np.argmax(values.to_numpy()))
     return float(values.iloc[i]), float(t.iloc[i])
 
 
 def member_metrics(series: pd.DataFrame, scene: Scene) -> dict[str, float]:
-    """Final runout and top, arrest time, peaks of E_kx^p/E_0 and E_ky^p/E_0 (and fluid ones) with their times."""
+    """Final runout and top, arrest time and t_95 (travel_time), peaks of E_kx^p/E_0 and E_ky^p/E_0 (and the
+    fluid's) with their times."""
     norm = normalized(series, scene)
     energy = (norm["Ekx_p"] + norm["Eky_p"]).to_numpy()
     out = {
@@ -51,6 +62,7 @@ def member_metrics(series: pd.DataFrame, scene: Scene) -> dict[str, float]:
         "top": float(norm["y_t"].iloc[-1]),
         "t_end": float(norm["t"].iloc[-1]),
         "t_arrest": arrest_time(norm["t"].to_numpy(), norm["x_f"].to_numpy(), energy),
+        "t_95": travel_time(norm["t"].to_numpy(), norm["x_f"].to_numpy()),
     }
     peaks = {"Ekx_p": norm["Ekx_p"], "Eky_p": norm["Eky_p"]}
     for column in ("Ekx_f", "Eky_f"):  # present where the case has CFD output (foam_fields.merge_fluid_energies)

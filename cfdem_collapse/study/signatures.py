@@ -2,9 +2,10 @@
 
 Per member (study.csv's metrics): which partial energy peaks higher (J19 Fig. 8: E_kx^p > E_ky^p in the
 free-fall and inertial regimes, E_ky^p > E_kx^p in the viscous one) and the arrest time in its regime's
-time unit (J19: ~3.5 t_F dry, ~2.5 t_I inertial). Across regimes, where the study varies `regime`: each
-member's peak E_kx^p/E_0 over that of its free-fall partner, the member with the same values of every
-other axis (J19 Fig. 8: about one half for the inertial regime).
+time unit (J19: ~3.5 t_F dry, ~2.5 t_I inertial), with t_95 (95% of the final travel: metrics.travel_time).
+Across regimes, where the study varies `regime`: each member's peak E_kx^p/E_0 over that of its free-fall
+partner, the member with the same values of every other axis (J19 Fig. 8: about one half for the inertial
+regime).
 """
 
 from __future__ import annotations
@@ -53,7 +54,8 @@ def signatures(table: pd.DataFrame, states: list[MemberState]) -> pd.DataFrame:
             "d_p": scene.d_p, "youngs_modulus": scene.particles.youngs_modulus,
             "peak_Ekx_p": m["peak_Ekx_p"], "peak_Eky_p": m["peak_Eky_p"],
             "higher_peak": "Ekx_p" if m["peak_Ekx_p"] > m["peak_Eky_p"] else "Eky_p",
-            "J19_higher_peak": expected_peak, "t_arrest": m["t_arrest"], "J19_t_arrest": expected_arrest,
+            "J19_higher_peak": expected_peak, "t_arrest": m["t_arrest"], "t_95": m["t_95"],
+            "J19_t_arrest": expected_arrest,
             "Ekx_peak_over_free_fall": m["peak_Ekx_p"] / dry.get(_partner(s.member.values), math.nan)
             if "regime" in s.member.values else math.nan,
         })  # fmt: skip

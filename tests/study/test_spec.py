@@ -10,7 +10,7 @@ from cfdem_collapse.errors import StudyError
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import SceneError
 from cfdem_collapse.study.members import apply_overrides, expand
-from cfdem_collapse.study.metrics import arrest_time
+from cfdem_collapse.study.metrics import arrest_time, travel_time
 from cfdem_collapse.study.spec import find_spec, load_spec, parse_spec, shipped_specs
 
 ORIGIN = Path("/nowhere/spec.toml")
@@ -115,6 +115,11 @@ def test_arrest_time_is_the_fronts_last_step() -> None:
     energy = np.array([0, 0.05, 0.1, 0.08, 0.05, 0.02, 0.01, 0.004, 0.002, 0.001, 0.001])
     assert arrest_time(t, runout, energy) == t[6]  # within 1% of l_i from t = 3 on
     assert np.isnan(arrest_time(t, runout, np.full(11, 0.01)))  # still moving at the end: unknown
+    late = runout.copy()
+    late[-1] = 1.52  # one grain creeps forward at the very end: the arrest moves to it, t_95 hardly
+    assert arrest_time(t, late, energy) == t[-1]
+    assert travel_time(t, runout) == travel_time(t, late) == t[5]  # 1.45 >= 0.95 x 1.503 (and x 1.52)
+    assert np.isnan(travel_time(t, np.zeros(11)))  # a front that never moved
 
 
 BASE = '[base]\nregime = "free-fall"\nsize = "M"\nresolution = 6\n'
