@@ -50,6 +50,7 @@ class Fidelity:
 
     study: Path
     member: str
+    reference: str
     error: float
     cost_fraction: float
     resolution: int
@@ -61,7 +62,8 @@ class Fidelity:
         settings += [f"{k} = {v}" for k, v in self.fields.items()]
         return (
             f"--fidelity: {', '.join(settings)} from member {self.member} of {self.study / 'study.csv'} "
-            f"(error {self.error:.1%} of the reference's runout, CPU time {self.cost_fraction:.1%} of the reference's)"
+            f"(error {self.error:.1%} of the runout of its reference {self.reference}, CPU time "
+            f"{self.cost_fraction:.1%} of the reference's)"
         )
 
 
@@ -80,6 +82,7 @@ def choose(study: Path, tolerance: float) -> Fidelity:
     return Fidelity(
         study=study,
         member=member.id,
+        reference=str(best["reference"]),
         error=float(best["error"]),
         cost_fraction=float(best["cost_fraction"]),
         resolution=resolution,
