@@ -76,6 +76,7 @@ class DemPlan:
     restitution: float
     friction: float
     friction_pour: float
+    rolling_friction_pour: float | None
     d_b: float
     l_i: float
     h_i: float
@@ -155,6 +156,7 @@ def dem_plan(scene: Scene) -> DemPlan:
         restitution=p.restitution,
         friction=p.friction,
         friction_pour=p.friction if p.friction_pour is None else p.friction_pour,
+        rolling_friction_pour=p.rolling_friction_pour,
         d_b=d_b,
         l_i=scene.l_i,
         h_i=scene.h_i,

@@ -65,6 +65,10 @@ class Particles:
     #: Friction while the column is poured and settles (None: `friction`); the release uses `friction`.
     #: More friction packs the column looser (J19's columns average a solid fraction of 0.56, section 5).
     friction_pour: float | None = None
+    #: Rolling resistance while the column is poured and settles (None: none; LIGGGHTS `rolling_friction cdt`,
+    #: the torque coefficientRollingFriction x |F_n| x R against the rolling): with friction_pour 1.0, 0.1 packs
+    #: the h_i = 30 d_p column at J19's 0.56, where the plain pour reaches 0.58-0.59. The release has none.
+    rolling_friction_pour: float | None = None
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ LABELS = {
     "particles.d_p": "d",
     "particles.friction": "mu",
     "particles.friction_pour": "mupour",
+    "particles.rolling_friction_pour": "murpour",
     "particles.restitution": "e",
     "fluid.mu_f": "muf",
     "fluid.rho_f": "rhof",

@@ -8,8 +8,8 @@ A source member matches when the run its manifest records is the one this member
 scene (every field but the name, which is the member id of its own study), the same DEM step, step count
 and end time (so a change of the toolkit's defaults does not pass for the same run), and the same engine
 choice in both studies. The copy is a full copy (the two studies stay independent: analysing one never
-rewrites the other), its manifest says where it came from (`reused_from`), and its costs stay those of the
-run that made it. Only a member that has not started (no manifest) is filled: nothing is overwritten but
+rewrites the other), its manifest says where the run was made (`reused_from`), and its costs stay those of
+the run that made it. Only a member that has not started (no manifest) is filled: nothing is overwritten but
 the member's freshly rendered case files, which the copy holds too.
 """
 
@@ -98,7 +98,7 @@ def copy_in(study: Path, member_id: str, source: Source) -> None:
     shutil.copytree(source.case, staging, symlinks=True)
     manifest_file = staging / "manifest.json"
     manifest = json.loads(manifest_file.read_text())
-    manifest["reused_from"] = str(source.case.resolve())
+    manifest.setdefault("reused_from", str(source.case.resolve()))  # a copy of a copy names the run itself
     manifest_file.write_text(json.dumps(manifest, indent=2))
     shutil.rmtree(target)  # only the rendered case files, which the copy holds as well
     staging.rename(target)
