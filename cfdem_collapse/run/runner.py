@@ -12,6 +12,7 @@ locked while it runs (run.lock, see cfdem_collapse.run.lock).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
@@ -336,6 +337,31 @@ def _wait(process: subprocess.Popen[str]) -> tuple[int, float]:
     return process.returncode, usage.ru_utime + usage.ru_stime
 
 
+class CommandInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a command: the command was stopped; `cpu_time` is what it had used (its record keeps it)."""
+
+    def __init__(self, cpu_time: float) -> None:
+        super().__init__()
+        self.cpu_time = cpu_time
+
+
+def _stop(process: subprocess.Popen[str], grace: float = 20.0) -> float:
+    """SIGTERM the command's process group (SIGKILL after `grace` s); its CPU seconds so far (wait4, as _wait)."""
+    with contextlib.suppress(ProcessLookupError):  # the command may have ended by itself meanwhile
+        os.killpg(process.pid, signal.SIGTERM)
+    deadline = time.monotonic() + grace
+    while (reaped := os.wait4(process.pid, os.WNOHANG))[0] == 0:
+        if time.monotonic() > deadline:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(process.pid, signal.SIGKILL)
+            reaped = os.wait4(process.pid, 0)
+            break
+        time.sleep(0.05)
+    _, status, usage = reaped
+    process.returncode = os.waitstatus_to_exitcode(status)
+    return usage.ru_utime + usage.ru_stime
+
+
 def _execute(command: Command, log: Path, on_progress: ProgressHook) -> tuple[int, float, dict[str, str]]:
     """Run one command, teeing its output to `log`; returns (exit status, CPU seconds, solver versions)."""
     versions: dict[str, str] = {}
@@ -362,12 +388,7 @@ def _execute(command: Command, log: Path, on_progress: ProgressHook) -> tuple[in
                     on_progress(t, command.end_time)
             return (*_wait(process), versions)
         except KeyboardInterrupt:
-            os.killpg(process.pid, signal.SIGTERM)
-            try:
-                process.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                os.killpg(process.pid, signal.SIGKILL)
-            raise
+            raise CommandInterrupted(_stop(process)) from None
 
 
 def _check_state(case: Path, manifest: Manifest, resume: bool, force: bool) -> None:
@@ -476,8 +497,8 @@ def _run_commands(
         try:
             with _progress_bar(console, command.name) as hook:
                 status, cpu_time, solver_versions = _execute(command, log, hook)
-        except KeyboardInterrupt:
-            record.update(wall_time=time.perf_counter() - start, exit_status="interrupted")
+        except CommandInterrupted as interrupt:
+            record.update(wall_time=time.perf_counter() - start, cpu_time=interrupt.cpu_time, exit_status="interrupted")
             manifest.data["status"] = "interrupted"
             manifest.save()
             raise RunError(

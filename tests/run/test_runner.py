@@ -97,6 +97,9 @@ def test_interrupt_then_resume(packed: Path, tmp_path: Path) -> None:
     assert "interrupted" in stderr and "--resume" in stderr
     manifest = json.loads((case / "manifest.json").read_text())
     assert manifest["status"] == "interrupted"
+    stopped = manifest["commands"][-1]
+    assert stopped["exit_status"] == "interrupted"
+    assert 0 < stopped["cpu_time"] <= stopped["wall_time"] + 0.5  # what the stopped LIGGGHTS had used counts
     frames_before = len(list((case / DUMP_DIR).glob("dump*")))
 
     again = collapse("run", str(case))
