@@ -88,8 +88,14 @@ def find_sources(current: list[MemberState], sources: list[Path]) -> dict[str, S
     return found
 
 
-def copy_in(study: Path, member_id: str, source: Source) -> None:
-    """Copy the source run into the (rendered, never started) member folder, and its log."""
+def copy_in(study: Path, member: Member, source: Source) -> None:
+    """Copy the source run into the (rendered, never started) member folder, and its log.
+
+    The copy's scene.toml is the member's (the same scene under this study's name for it), so that the
+    study folder keeps holding its own members; the manifest keeps the scene as it ran.
+    """
+    assert member.scene is not None
+    member_id = member.id
     target = member_dir(study, member_id)
     if read_manifest(target):
         raise StudyError(f"{target} has a run of its own: it is not replaced by {source.case}")
@@ -100,6 +106,7 @@ def copy_in(study: Path, member_id: str, source: Source) -> None:
     manifest = json.loads(manifest_file.read_text())
     manifest.setdefault("reused_from", str(source.case.resolve()))  # a copy of a copy names the run itself
     manifest_file.write_text(json.dumps(manifest, indent=2))
+    (staging / "scene.toml").write_text(member.scene.to_toml())
     shutil.rmtree(target)  # only the rendered case files, which the copy holds as well
     staging.rename(target)
     source_log = log_path(source.study, source.member_id)

@@ -234,6 +234,9 @@ def test_a_study_copies_the_runs_another_study_made(local_study: tuple[Path, dic
             source / "members" / origin / "post" / "series.csv"
         )
 
+    again = collapse("study", "run", str(spec), "--out", str(study))  # the copies are this study's members now
+    assert again.returncode == 0 and "0 to run" in again.stderr, again.stderr
+
     wrong = collapse("study", "run", str(spec), "--out", str(study), "--reuse", str(tmp_path))
     assert wrong.returncode != 0 and f"--reuse {tmp_path}: not a study folder" in wrong.stdout + wrong.stderr
 
