@@ -91,8 +91,9 @@ def find_sources(current: list[MemberState], sources: list[Path]) -> dict[str, S
 def copy_in(study: Path, member: Member, source: Source) -> None:
     """Copy the source run into the (rendered, never started) member folder, and its log.
 
-    The copy's scene.toml is the member's (the same scene under this study's name for it), so that the
-    study folder keeps holding its own members; the manifest keeps the scene as it ran.
+    The run's outputs come from the source; the case's rendered inputs (scene.toml, scripts, dictionaries)
+    stay the member's own: they are the source's but for the scene name in them, and a later `study run`
+    checks them against the member's scene. The manifest keeps the scene as it ran.
     """
     assert member.scene is not None
     member_id = member.id
@@ -106,8 +107,8 @@ def copy_in(study: Path, member: Member, source: Source) -> None:
     manifest = json.loads(manifest_file.read_text())
     manifest.setdefault("reused_from", str(source.case.resolve()))  # a copy of a copy names the run itself
     manifest_file.write_text(json.dumps(manifest, indent=2))
-    (staging / "scene.toml").write_text(member.scene.to_toml())
-    shutil.rmtree(target)  # only the rendered case files, which the copy holds as well
+    shutil.copytree(target, staging, symlinks=True, dirs_exist_ok=True)  # the member's rendered inputs win
+    shutil.rmtree(target)  # only the rendered case files, which the copy now holds
     staging.rename(target)
     source_log = log_path(source.study, source.member_id)
     if source_log.exists():
