@@ -172,16 +172,17 @@ def test_render_refuses_another_scene_in_the_case(tmp_path: Path) -> None:
     assert {p: p.read_bytes() for p in case.rglob("*") if p.is_file()} == before
 
 
-def test_fidelity_runs_the_committed_studys_cheapest_settings(tmp_path: Path) -> None:
-    """`--fidelity 5pct` takes the member studies/results/accuracy_cost_free-fall/ found, carried to size S."""
+@pytest.mark.parametrize("regime", ["free-fall", "inertial"])
+def test_fidelity_runs_the_committed_studys_cheapest_settings(regime: str, tmp_path: Path) -> None:
+    """`--fidelity 5pct` takes the member studies/results/accuracy_cost_<regime>/ found, carried to size S."""
     from cfdem_collapse.scene.scaling import Regime
     from cfdem_collapse.study.fidelity import choose, results_for
 
-    choice = choose(results_for(Regime.FREE_FALL), 0.05)
-    case = tmp_path / "FS"
-    status, output = invoke("run", "--regime", "free-fall", "--size", "S", "--fidelity", "5pct", "--out", str(case),
+    choice = choose(results_for(Regime(regime)), 0.05)
+    case = tmp_path / "S"
+    status, output = invoke("run", "--regime", regime, "--size", "S", "--fidelity", "5pct", "--out", str(case),
                             "--dry-run")  # fmt: skip
     assert status == 0, output
-    assert f"member {choice.member} of" in output and "accuracy_cost_free-fall/study.csv" in output
-    assert f"h_i/d_p = {choice.resolution}" in output and choice.error <= 0.05
+    assert f"member {choice.member} of" in output and f"accuracy_cost_{regime}/study.csv" in output
+    assert f"h_i/d_p = {choice.resolution}" in output and choice.error <= 0.05 and choice.cost_fraction < 1
     assert "in.liggghts_init" in output and not case.exists()
