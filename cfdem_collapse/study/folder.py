@@ -145,6 +145,11 @@ def progress_fraction(text: str, manifest: dict[str, Any]) -> float:
     return min(0.95, (ended + percent(text) / 100) / (ended + 2))
 
 
+def finished_run(case: Path, manifest: dict[str, Any]) -> bool:
+    """The case's run ended and was analysed: its manifest says finished and post/series.csv exists."""
+    return manifest.get("status") == "finished" and (case / SERIES).exists()
+
+
 def member_state(study: Path, member: Member, alive: dict[str, str]) -> MemberState:
     """State of one member; `alive` maps the claims that still run (claim_key) to their scheduler state."""
     if member.scene is None:
@@ -155,7 +160,7 @@ def member_state(study: Path, member: Member, alive: dict[str, str]) -> MemberSt
     claim = read_claim(study, member.id)
     key = claim_key(claim)
     running = key in alive
-    if status == "finished" and (case / SERIES).exists() and not running:
+    if finished_run(case, manifest) and not running:
         return MemberState(member, State.FINISHED, wall_time=wall)
     if running:
         if alive[key] == "PENDING":

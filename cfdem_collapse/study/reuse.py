@@ -22,7 +22,15 @@ from pathlib import Path
 from typing import Any
 
 from cfdem_collapse.errors import StudyError
-from cfdem_collapse.study.folder import INDEX, SERIES, MemberState, State, log_path, member_dir, read_manifest
+from cfdem_collapse.study.folder import (
+    INDEX,
+    MemberState,
+    State,
+    finished_run,
+    log_path,
+    member_dir,
+    read_manifest,
+)
 from cfdem_collapse.study.members import Member
 
 
@@ -59,7 +67,7 @@ def _finished_members(study: Path) -> list[tuple[str, dict[str, Any]]]:
     for entry in index["members"]:
         case = member_dir(study, entry["id"])
         manifest = read_manifest(case)
-        if manifest.get("status") == "finished" and (case / SERIES).exists():
+        if finished_run(case, manifest):
             out.append((entry["id"], manifest))
     return out
 
