@@ -212,9 +212,8 @@ def run_study(
     write_index(spec, path, members)
     study = open_study(path)
     current = states(study)
-    members_by_id = {m.id: m for m in study.members}
     for member_id, source in find_sources(current, reuse).items():
-        copy_in(path, members_by_id[member_id], source)
+        copy_in(path, member_id, source)
         console.print(f"{member_id}: copied the finished run {source.case}")
     current = states(study)
     tasks = _tasks(study, current, force)

@@ -7,10 +7,10 @@ them costs up to an hour. `collapse study run SPEC --reuse OTHER_STUDY` copies s
 A source member matches when the run its manifest records is the one this member would make: the same
 scene (every field but the name, which is the member id of its own study), the same DEM step, step count
 and end time (so a change of the toolkit's defaults does not pass for the same run), and the same engine
-choice in both studies. The copy is a full copy (the two studies stay independent: analysing one never
-rewrites the other), its manifest says where the run was made (`reused_from`), and its costs stay those of
-the run that made it. Only a member that has not started (no manifest) is filled: nothing is overwritten but
-the member's freshly rendered case files, which the copy holds too.
+choice in both studies. The run's outputs are copied, not linked (the two studies stay independent:
+analysing one never rewrites the other); the member keeps its own rendered inputs. Its manifest says where
+the run was made (`reused_from`), and its costs stay those of the run that made it. Only a member that has
+not started (no manifest) is filled.
 """
 
 from __future__ import annotations
@@ -96,15 +96,13 @@ def find_sources(current: list[MemberState], sources: list[Path]) -> dict[str, S
     return found
 
 
-def copy_in(study: Path, member: Member, source: Source) -> None:
+def copy_in(study: Path, member_id: str, source: Source) -> None:
     """Copy the source run into the (rendered, never started) member folder, and its log.
 
     The run's outputs come from the source; the case's rendered inputs (scene.toml, scripts, dictionaries)
     stay the member's own: they are the source's but for the scene name in them, and a later `study run`
     checks them against the member's scene. The manifest keeps the scene as it ran.
     """
-    assert member.scene is not None
-    member_id = member.id
     target = member_dir(study, member_id)
     if read_manifest(target):
         raise StudyError(f"{target} has a run of its own: it is not replaced by {source.case}")

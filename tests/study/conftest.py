@@ -13,11 +13,8 @@ from tests.study import slurm_cluster
 #: Four tiny dry members (two Young's moduli x two seeds; FM at h_i = 6 d_p, 100x softer than FM so that the
 #: DEM step is 10x longer, 0.14 s = 4 t_F of release) and one with an invalid scene (a column taller than the
 #: box's pour height allows): it is reported, the others run.
-MINI_SPEC = """\
-name = "mini"
-description = "four tiny dry members (two E x two seeds) and an invalid one"
-reference = "FM-r6-E2.5e6-s1"
-
+#: The miniature studies' base and [set] fields (a spec adds its name, more [set] fields and its members).
+MINI_BASE = """\
 [base]
 regime = "free-fall"
 size = "M"
@@ -26,7 +23,16 @@ resolution = 6
 [set]
 numerics.end_time = 0.14
 numerics.n_frames = 14
+"""
+MINI_SPEC = (
+    """\
+name = "mini"
+description = "four tiny dry members (two E x two seeds) and an invalid one"
+reference = "FM-r6-E2.5e6-s1"
 
+"""
+    + MINI_BASE
+    + """
 [[members]]
 particles.youngs_modulus = 2.5e6
 numerics.seed = 1
@@ -48,6 +54,7 @@ particles.youngs_modulus = 5e6
 numerics.seed = 3
 column.h_i = 100.0
 """
+)
 INVALID = "FM-r6-E5e6-s3-h100"
 
 

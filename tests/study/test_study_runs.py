@@ -20,7 +20,7 @@ from cfdem_collapse.scene.presets import Size
 from cfdem_collapse.scene.scaling import Regime
 from cfdem_collapse.study.fidelity import choose, fidelity_scene
 from tests.conftest import interruptible
-from tests.study.conftest import INVALID
+from tests.study.conftest import INVALID, MINI_BASE
 
 COLLAPSE = str(Path(sys.executable).with_name("collapse"))
 VALID = ["FM-r6-E2.5e6-s1", "FM-r6-E2.5e6-s2", "FM-r6-E5e6-s1", "FM-r6-E5e6-s2"]
@@ -182,20 +182,15 @@ def test_slurm_gives_the_local_numbers(
 
 
 #: The mini study's E = 2.5e6 members under other ids (E set, not varied), and a seed it has not run.
-REUSE_SPEC = """\
+REUSE_SPEC = (
+    """\
 name = "mini-reuse"
 description = "two members that the mini study ran already, one it did not"
 reference = "FM-r6-s1"
 
-[base]
-regime = "free-fall"
-size = "M"
-resolution = 6
-
-[set]
-numerics.end_time = 0.14
-numerics.n_frames = 14
-particles.youngs_modulus = 2.5e6
+"""
+    + MINI_BASE
+    + """particles.youngs_modulus = 2.5e6
 
 [[members]]
 numerics.seed = 1
@@ -203,6 +198,7 @@ numerics.seed = 1
 [[members]]
 numerics.seed = 2
 """
+)
 SAME_RUNS = {"FM-r6-s1": "FM-r6-E2.5e6-s1", "FM-r6-s2": "FM-r6-E2.5e6-s2"}
 
 
