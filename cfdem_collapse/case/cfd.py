@@ -179,6 +179,7 @@ class CfdPlan:
     force_models: tuple[physics.Model, ...]
     force_model_names: tuple[str, ...]
     alpha_min: float
+    ddt_voidfraction: str
     interpolation: bool
     implicit_force: bool
     dem_force_fix: str
@@ -272,6 +273,7 @@ def cfd_plan(scene: Scene) -> CfdPlan:
         force_models=tuple(models),
         force_model_names=names,
         alpha_min=ALPHA_MIN,
+        ddt_voidfraction="b" if fluid.ddt_voidfraction else "off",
         interpolation=FORCE_INTERPOLATION,
         implicit_force=IMPLICIT_DRAG,
         dem_force_fix=DEM_FORCE_FIX[IMPLICIT_DRAG],

@@ -241,7 +241,7 @@ def run(case: Path) -> None:
             ctx.rho_f,
             ctx.dt,
             Boundaries.scene_box(),
-            ddt_alpha=False,
+            ddt_alpha=ctx.ddt_voidfraction != "off",  # couplingProperties' useDDTvoidfraction
             controls=from_fv_solution(paths.CasePaths(case).cfd / "system" / "fvSolution"),  # as cfdemSolverPiso
         )
     coupler = Coupler(fluid, mesh, ctx.rho_f, ctx.nu, ctx.alpha_min, comm, fluid_on_root=on_root)

@@ -73,10 +73,15 @@ class Particles:
 
 @dataclass(frozen=True)
 class Fluid:
-    """Ambient Newtonian fluid."""
+    """Ambient Newtonian fluid, and the form of its continuity equation."""
 
     rho_f: float = 1000.0
     mu_f: float = 1e-3
+    #: d(alpha_f)/dt in the continuity equation, J19 eq. (C.1b): d(alpha_f)/dt + div(alpha_f u_f) = 0,
+    #: so that moving grains displace the fluid (CFDEMcoupling's ``useDDTvoidfraction b``). False drops
+    #: it, div(alpha_f u_f) = 0 (cfdemSolverPiso's default, ``off``): the fluid then does not make way for
+    #: the grains, and the inertial column's peak E_kx^p falls by a third at h_i = 10 d_p.
+    ddt_voidfraction: bool = True
 
 
 @dataclass(frozen=True)
