@@ -273,7 +273,7 @@ def cfd_plan(scene: Scene) -> CfdPlan:
         force_models=tuple(models),
         force_model_names=names,
         alpha_min=ALPHA_MIN,
-        ddt_voidfraction="b" if fluid.ddt_voidfraction else "off",
+        ddt_voidfraction=fluid.ddt_voidfraction,
         interpolation=FORCE_INTERPOLATION,
         implicit_force=IMPLICIT_DRAG,
         dem_force_fix=DEM_FORCE_FIX[IMPLICIT_DRAG],

@@ -12,7 +12,11 @@ before the PISO loop):
    K_sl = sum_i w_ic K_i / V_c and Us_K (the K-weighted particle velocity);
 3. the fluid step t_k -> t_k+1 with the implicit momentum source -K_sl (U - Us_K), so that the fluid
    loses exactly the momentum the grains gain (implicitCouple.C builds K_sl from force magnitudes;
-   the two agree when the slips in a cell are aligned);
+   the two agree when the slips in a cell are aligned), and d(alpha_f)/dt in its continuity equation
+   as couplingProperties' useDDTvoidfraction says (the scene's fluid.ddt_voidfraction): ``a``, the
+   divergence of the grains' volume flux j_s = sum_i w_ic V_i v_i / V_c (J19 eq. C.1b, since
+   d(alpha_f)/dt = -d(alpha_s)/dt = div j_s), ``b`` the change of the voidfraction over the step, or
+   ``off``; the log's ``continuity`` is the residual as solved, next to the mean |d(alpha_f)/dt|;
 4. LIGGGHTS runs couplingInterval steps (``run N pre no``, its own dumps and restarts).
 
 On MPI ranks (``mpirun -np N python -m mpi4py -m cfdem_collapse.coupler CASE``) LIGGGHTS runs its own
@@ -118,7 +122,10 @@ class Coupler:
 
     ``comm``: the mpi4py communicator LIGGGHTS runs on (None: one process). ``fluid_on_root``: only
     rank 0 solves the fluid (``fluid`` is None on the others) and broadcasts its fields; else every
-    rank solves the same fluid from the same (summed) cell arrays.
+    rank solves the same fluid from the same (summed) cell arrays. ``ddt_voidfraction``: the
+    continuity equation's d(alpha_f)/dt, couplingProperties' useDDTvoidfraction: ``a`` (div j_s,
+    given to the fluid step here), else whatever the FluidSolver was built with (``b``: its
+    ``ddt_alpha``; ``off``).
     """
 
     def __init__(
@@ -130,8 +137,10 @@ class Coupler:
         alpha_min: float,
         comm: Any = None,
         fluid_on_root: bool = False,
+        ddt_voidfraction: str = "off",
     ) -> None:
         self.fluid, self.mesh = fluid, mesh
+        self.solid_flux_source = ddt_voidfraction == "a"
         self.comm = comm if comm is not None and comm.size > 1 else None
         self.broadcast = self.comm is not None and fluid_on_root
         rank = 0 if self.comm is None else self.comm.rank
@@ -182,6 +191,7 @@ class Coupler:
             alpha_old=eps if self._steps == 1 else grid(ex.eps_previous, self.mesh),
             ksl=grid(ex.ksl, self.mesh),
             us=grid(ex.us_k, self.mesh),
+            ddt_eps=self.fluid.flux_divergence(grid(ex.js, self.mesh)) if self.solid_flux_source else None,
         )
         self.times.fluid += time.perf_counter() - start
 
@@ -241,10 +251,12 @@ def run(case: Path) -> None:
             ctx.rho_f,
             ctx.dt,
             Boundaries.scene_box(),
-            ddt_alpha=ctx.ddt_voidfraction != "off",  # couplingProperties' useDDTvoidfraction
+            ddt_alpha=ctx.ddt_voidfraction == "b",  # couplingProperties' useDDTvoidfraction
             controls=from_fv_solution(paths.CasePaths(case).cfd / "system" / "fvSolution"),  # as cfdemSolverPiso
         )
-    coupler = Coupler(fluid, mesh, ctx.rho_f, ctx.nu, ctx.alpha_min, comm, fluid_on_root=on_root)
+    coupler = Coupler(
+        fluid, mesh, ctx.rho_f, ctx.nu, ctx.alpha_min, comm, fluid_on_root=on_root, ddt_voidfraction=ctx.ddt_voidfraction
+    )
     start = 0
     if os.environ.get(paths.RESUME_ENV) == "1":
         t0, time_dir = latest_time(case)
@@ -268,7 +280,8 @@ def run(case: Path) -> None:
             report = coupler.last_report
             if rank0 and report is not None:
                 print(
-                    f"Time = {t:.10g}  continuity {report.continuity_error:.3g}  CFL {report.max_cfl:.3g}  "
+                    f"Time = {t:.10g}  continuity {report.continuity_error:.3g} of ddt(alpha) "
+                    f"{report.ddt_eps_mean:.3g}  CFL {report.max_cfl:.3g}  "
                     f"wall {time.perf_counter() - clock:.1f} s",
                     flush=True,
                 )

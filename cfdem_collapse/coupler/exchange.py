@@ -13,7 +13,9 @@ couplingProperties (CFD/constant/couplingProperties.j2):
   applies K_i (u_f - v) with the current v at every DEM step), and the explicit ``dragforce``
   ``V_i (-rho_f grad p + div tau) - rho_f V_i g`` (gradPForce.C, viscForce.C, Archimedes.C);
 * cell sums for the fluid's implicit source (implicitCouple.C): ``K_sl = sum_i w_ic K_i / V_c`` and
-  the K-weighted particle velocity ``Us_K = sum_i w_ic K_i v_i / sum_i w_ic K_i`` (0 in empty cells).
+  the K-weighted particle velocity ``Us_K = sum_i w_ic K_i v_i / sum_i w_ic K_i`` (0 in empty cells);
+  and the grains' volume flux ``j_s = sum_i w_ic V_i v_i / V_c`` (alpha_s Us of dense.C's volume
+  average), whose divergence is d(alpha_f)/dt of ``useDDTvoidfraction a``.
 
 The kernels read LIGGGHTS' own per-atom arrays (`dem_library.AtomViews`, no copies) and write
 ``Ksl``, ``uf``, ``dragforce`` in place. The sums are those of `models.divided` + `models.voidfraction`
@@ -85,11 +87,12 @@ def voidfraction_of(solid, cell_volume, alpha_min, eps):
 
 @numba.njit(cache=True, error_model="numpy")
 def drag_and_deposit(
-    cells, centre, v, radius, eps, u_cell, grad_p, div_tau, rho_f, nu, weight, ksl, uf, force, ksum, kv
+    cells, centre, v, radius, eps, u_cell, grad_p, div_tau, rho_f, nu, weight, ksl, uf, force, ksum, kv, vv
 ):
-    """Per particle: K_i, uf, dragforce written in place; per cell: sum w K_i and sum w K_i v_i."""
+    """Per particle: K_i, uf, dragforce written in place; per cell: sum w K_i, sum w K_i v_i, sum w V_i v_i."""
     ksum[:] = 0.0
     kv[:] = 0.0
+    vv[:] = 0.0
     uniq = np.empty(cells.shape[1], np.int64)
     count = np.empty(cells.shape[1], np.int64)
     for i in range(cells.shape[0]):
@@ -114,18 +117,21 @@ def drag_and_deposit(
         force[i, 1] += rho_f * volume * G  # Archimedes: -rho_f V g with g = (0, -G, 0)
         for q in range(distinct_cells(cells, i, uniq, count)):
             w = count[q] * weight * k
+            wv = count[q] * weight * volume
             cq = uniq[q]
             ksum[cq] += w
             for a in range(3):
                 kv[cq, a] += w * v[i, a]
+                vv[cq, a] += wv * v[i, a]
 
 
 @numba.njit(cache=True)
-def finish_cell_fields(ksum, kv, cell_volume, ksl_cell, us_k):
-    """K_sl = ksum / V_c; Us_K = kv / ksum where ksum > 0, else 0."""
+def finish_cell_fields(ksum, kv, vv, cell_volume, ksl_cell, us_k, js):
+    """K_sl = ksum / V_c; Us_K = kv / ksum where ksum > 0, else 0; j_s = vv / V_c."""
     for c in range(ksum.shape[0]):
         ksl_cell[c] = ksum[c] / cell_volume
         for a in range(3):
+            js[c, a] = vv[c, a] / cell_volume
             us_k[c, a] = kv[c, a] / ksum[c] if ksum[c] > 0 else 0.0
 
 
@@ -148,6 +154,8 @@ class Exchange:
         self.kv = np.zeros((n, 3))
         self.ksl = np.zeros(n)  #: K_sl per cell, kg m^-3 s^-1
         self.us_k = np.zeros((n, 3))  #: K-weighted particle velocity per cell, m/s
+        self.vv = np.zeros((n, 3))
+        self.js = np.zeros((n, 3))  #: grains' volume flux per cell, sum_i w_ic V_i v_i / V_c, m/s
         self._cells = np.empty((0, len(DIVIDED_POINTS)), np.int64)
         self._centre = np.empty(0, np.int64)
         self.reduce_time = 0.0  #: wall time spent in the MPI sums, s (cumulative)
@@ -187,7 +195,7 @@ class Exchange:
         """The exchange of this rank's atoms with the fluid fields (n_cells, 3) of t_k.
 
         Writes atoms.ksl, atoms.uf, atoms.dragforce (LIGGGHTS' arrays) and this object's eps,
-        ksl, us_k. Collective over ``comm``: every rank must call it.
+        ksl, us_k, js. Collective over ``comm``: every rank must call it.
         """
         mesh = self.mesh
         weight = 1.0 / len(DIVIDED_POINTS)
@@ -216,6 +224,7 @@ class Exchange:
             atoms.dragforce,
             self.ksum,
             self.kv,
+            self.vv,
         )
-        self._sum_over_ranks(self.ksum, self.kv)
-        finish_cell_fields(self.ksum, self.kv, mesh.cell_volume, self.ksl, self.us_k)
+        self._sum_over_ranks(self.ksum, self.kv, self.vv)
+        finish_cell_fields(self.ksum, self.kv, self.vv, mesh.cell_volume, self.ksl, self.us_k, self.js)

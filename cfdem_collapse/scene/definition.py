@@ -71,17 +71,26 @@ class Particles:
     rolling_friction_pour: float | None = None
 
 
+#: The forms of d(alpha_f)/dt in the continuity equation (`Fluid.ddt_voidfraction`).
+DDT_VOIDFRACTION = ("a", "b", "off")
+
+
 @dataclass(frozen=True)
 class Fluid:
     """Ambient Newtonian fluid, and the form of its continuity equation."""
 
     rho_f: float = 1000.0
     mu_f: float = 1e-3
-    #: d(alpha_f)/dt in the continuity equation, J19 eq. (C.1b): d(alpha_f)/dt + div(alpha_f u_f) = 0,
-    #: so that moving grains displace the fluid (CFDEMcoupling's ``useDDTvoidfraction b``). False drops
-    #: it, div(alpha_f u_f) = 0 (cfdemSolverPiso's default, ``off``): the fluid then does not make way for
-    #: the grains, and the inertial column's peak E_kx^p falls by a third at h_i = 10 d_p.
-    ddt_voidfraction: bool = True
+    #: d(alpha_f)/dt in the continuity equation, the words of CFDEMcoupling's ``useDDTvoidfraction``
+    #: (cfdemCloud.C). ``off`` (cfdemSolverPiso's default, what a CFDEM user like J19 runs unless they
+    #: set it): div(alpha_f u_f) = 0. J19 eq. (C.1b) writes d(alpha_f)/dt + div(alpha_f u_f) = 0:
+    #: ``a`` takes d(alpha_f)/dt = div(alpha_s U_s), the divergence of the grains' volume flux (explicit
+    #: in it: the fast-response hard case, tau_p = T_c / 10, diverges); ``b`` the voidfraction's change
+    #: over the CFD step, which jumps by V_p / 29 / V_c whenever a marker point of the divided model
+    #: crosses a cell face, and the jumps become pressure pulses that feed the fluid (the viscous hard
+    #: cases gain more kinetic energy than E_0). IM at h_i = 10 d_p, E x0.01: peak E_kx^p / E_0 0.0104
+    #: (off), 0.0091 (a), 0.0168 (b, with E_k^f above E_k^p from the start).
+    ddt_voidfraction: str = "off"
 
 
 @dataclass(frozen=True)
@@ -350,6 +359,12 @@ def validate(scene: Scene) -> None:
             "fluid.rho_f",
             fluid.rho_f,
             f"must be < particles.rho_p = {p.rho_p!r} (grains must sink)",
+        )
+        _require(
+            fluid.ddt_voidfraction in DDT_VOIDFRACTION,
+            "fluid.ddt_voidfraction",
+            fluid.ddt_voidfraction,
+            f"must be one of {', '.join(DDT_VOIDFRACTION)} (CFDEMcoupling's useDDTvoidfraction)",
         )
     # The column, and the pour that builds it, must fit inside the box.
     _require(c.l_i < d.L, "column.l_i", c.l_i, f"must be < domain.L = {d.L!r} (column longer than the box)")

@@ -5,7 +5,8 @@ references, the stiff members of the stiffness study and points of the regime-si
 them costs up to an hour. `collapse study run SPEC --reuse OTHER_STUDY` copies such a run into this study.
 
 A source member matches when the run its manifest records is the one this member would make: the same
-scene (every field but the name, which is the member id of its own study), the same DEM step, step count
+scene (every field but the name, which is the member id of its own study; a field the toolkit gained since
+the run was made counts with its default, which keeps what the toolkit did before), the same DEM step, step count
 and end time (so a change of the toolkit's defaults does not pass for the same run), and the same engine
 choice in both studies. The run's outputs are copied, not linked (the two studies stay independent:
 analysing one never rewrites the other); the member keeps its own rendered inputs. Its manifest says where
@@ -21,7 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cfdem_collapse.errors import StudyError
+from cfdem_collapse.errors import SceneError, StudyError
+from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.study.folder import (
     INDEX,
     MemberState,
@@ -49,7 +51,10 @@ class Source:
 def _same_run(manifest: dict[str, Any], member: Member) -> bool:
     scene = member.scene
     assert scene is not None
-    recorded = dict(manifest.get("scene", {}))
+    try:  # read back as a Scene: a field added since the run was made takes its default, which is the old behaviour
+        recorded = Scene.from_dict(manifest.get("scene", {})).to_dict()
+    except SceneError:
+        return False
     wanted = scene.to_dict()
     recorded.pop("name", None)
     wanted.pop("name", None)

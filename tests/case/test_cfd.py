@@ -23,6 +23,7 @@ from cfdem_collapse.case import cfd as cfd_case
 from cfdem_collapse.case.cfd import cfd_plan, render_cfd
 from cfdem_collapse.run.solver_env import foam_env
 from cfdem_collapse.scene import presets
+from cfdem_collapse.errors import SceneError
 from cfdem_collapse.scene.definition import Fluid, Scene
 from tests.conftest import foam
 
@@ -61,6 +62,7 @@ ALLOWED_VALUES = {
     "clockModel": {"off", "standardClock"},
     "smoothingModel": {"off", "constDiffSmoothing"},
     "turbulenceModelType": {"turbulenceProperties"},  # OpenFOAM >= 3 (cfdemCloud.C looks the model up by this name)
+    "useDDTvoidfraction": {"a", "b", "off"},  # optional; anything else is fatal (cfdemCloud.C)
 }
 #: Model (a selected value or a force/momCouple model) -> (Props sub-dictionary that
 #: must exist, keys it must hold). Facts 2.1 "Sub-dictionaries that must exist" and
@@ -447,6 +449,22 @@ def test_virtual_mass_scene(tmp_path: Path) -> None:
     # explicit force: must go to the DEM only, or readSwitches aborts (no explicitCouple)
     assert value(cfd, file, "virtualMassForceProps/treatForceDEM") == "true"
     assert value(cfd, file, "virtualMassForceProps/splitUrelCalculation") == "true"
+
+
+@pytest.mark.parametrize("ddt", ["a", "b", "off"])
+def test_continuity_form_reaches_cfdem_and_the_builtin_coupler(ddt: str, tmp_path: Path) -> None:
+    """fluid.ddt_voidfraction: the d(alpha_f)/dt of J19 eq. C.1b, as CFDEM's useDDTvoidfraction words it."""
+    scene = presets.preset("inertial", "M", RESOLUTION)
+    assert scene.fluid is not None and scene.fluid.ddt_voidfraction == "off"  # cfdemSolverPiso's default
+    scene = scene.replace(fluid={"ddt_voidfraction": ddt})
+    render_cfd(scene, tmp_path)
+    word = value(tmp_path / "CFD", "constant/couplingProperties", "useDDTvoidfraction")
+    assert word == ddt == cfd_plan(scene).ddt_voidfraction  # what the built-in coupler reads
+
+
+def test_unknown_continuity_form_is_refused() -> None:
+    with pytest.raises(SceneError, match=r"fluid.ddt_voidfraction = 'on': must be one of a, b, off"):
+        presets.preset("inertial", "M", RESOLUTION).replace(fluid={"ddt_voidfraction": "on"})
 
 
 def test_lift_scene_warns_and_runs_without_lift(tmp_path: Path) -> None:

@@ -31,6 +31,7 @@ class StepReport:
     continuity_net: float  #: the same, signed: sum (...) V_c / V_total [1/s]
     #: sum |(alpha - alpha_old)/dt + div(eps U)| V_c / V_total [1/s] whatever ``ddt_alpha`` is
     continuity_error_full: float = 0.0
+    ddt_eps_mean: float = 0.0  #: sum |d eps/dt as solved| V_c / V_total [1/s]: the scale of continuity_error
     pressure_iterations: list[int] = field(default_factory=list)  #: CG iterations per corrector
     momentum_iterations: list[int] = field(
         default_factory=list
@@ -52,7 +53,8 @@ class FluidSolver:
     rho: fluid density [kg/m^3]; dt: time step [s]; boundaries: `Boundaries`.
     convection: "limitedLinear" (default), "linear" or "upwind".
     transpose: include div(eps nu dev2(T(grad U))) (explicit).
-    ddt_alpha: include d(eps)/dt in the pressure equation (CFDEM's useDDTvoidfraction).
+    ddt_alpha: include d(eps)/dt = (alpha - alpha_old) / dt in the pressure equation (CFDEM's
+    useDDTvoidfraction b); `step`'s ``ddt_eps`` gives another (``a``).
     controls: when the pressure and momentum solves stop, and the PISO correctors per step
     (`controls.SolverControls`; a case's from its system/fvSolution, `controls.from_fv_solution`).
 
@@ -132,6 +134,24 @@ class FluidSolver:
         """Shape of the momentum CV faces of component c along d (face j between unknowns j - 1 and j)."""
         n = self.F[c][d] + (0 if self.per[d] else 1)
         return tuple(n if e == d else self.F[c][e] for e in range(3))
+
+    def flux_divergence(self, flux: np.ndarray) -> np.ndarray:
+        """div j per cell [1/s] of a cell-centred volume flux j (nx, ny, nz, 3) [m/s].
+
+        j goes to the faces linearly (the mean of the two cells), and nothing through a wall:
+        fvc::div(Us*(1 - voidfraction)) of cfdemCloud.C's ``useDDTvoidfraction a`` on this grid.
+        """
+        out = np.zeros(self.N)
+        for d in range(3):
+            f = np.moveaxis(np.asarray(flux, float)[..., d], d, 0)
+            if self.per[d]:
+                faces = 0.5 * (f + np.roll(f, 1, axis=0))  # the lower face of each cell
+                div = np.roll(faces, -1, axis=0) - faces
+            else:
+                wall = np.zeros((1,) + f.shape[1:])
+                div = np.diff(np.concatenate([wall, 0.5 * (f[1:] + f[:-1]), wall]), axis=0)
+            out += np.moveaxis(div, 0, d) / self.h
+        return out
 
     def _grid_info(self) -> kernels.GridInfo:
         inlet_alpha, outlet_p = np.ones((3, 2)), np.zeros((3, 2))
@@ -214,11 +234,14 @@ class FluidSolver:
         ksl: np.ndarray | None = None,
         us: np.ndarray | None = None,
         f_expl: np.ndarray | None = None,
+        ddt_eps: np.ndarray | None = None,
     ) -> StepReport:
-        """Advance by dt. alpha, alpha_old, ksl: (nx, ny, nz); us, f_expl: (nx, ny, nz, 3).
+        """Advance by dt. alpha, alpha_old, ksl, ddt_eps: (nx, ny, nz); us, f_expl: (nx, ny, nz, 3).
 
         Defaults: alpha = 1, alpha_old = alpha (no d eps/dt), ksl = 0, us = 0, f_expl = 0.
-        Returns a `StepReport` (also kept as ``last_report``).
+        ``ddt_eps`` [1/s], if given, is the d(eps)/dt of the continuity equation whatever ``ddt_alpha``
+        (CFDEM's ``useDDTvoidfraction a``: the divergence of the grains' volume flux,
+        `flux_divergence`). Returns a `StepReport` (also kept as ``last_report``).
         """
         t0 = time.perf_counter()
         N, dt = self.N, self.dt
@@ -228,7 +251,9 @@ class FluidSolver:
         ksl = np.zeros(N) if ksl is None else np.ascontiguousarray(ksl, float).reshape(N)
         us = np.zeros(N + (3,)) if us is None else np.ascontiguousarray(us, float).reshape(N + (3,))
         self.alpha, self.ksl, self.us = alpha, ksl, us
-        if self.ddt_alpha:
+        if ddt_eps is not None:
+            ddt_eps = np.ascontiguousarray(ddt_eps, float).reshape(N)
+        elif self.ddt_alpha:
             ddt_eps = np.subtract(alpha, alpha_old, out=self._scratch)
             ddt_eps /= dt
         else:
@@ -248,6 +273,7 @@ class FluidSolver:
         cont = self._cont
         kernels.continuity_residual(q, ddt_eps, self.h, self._grid.periodic, cont)
         report.continuity_error = float(np.abs(cont).mean())
+        report.ddt_eps_mean = float(np.abs(ddt_eps).mean())
         report.continuity_net = float(cont.mean())
         cont -= ddt_eps
         cont += (alpha - alpha_old) / dt
