@@ -17,7 +17,7 @@ from pathlib import Path
 from cfdem_collapse.case import paths
 from cfdem_collapse.case.cfd import cfd_files, cfd_plan, make_scripts_executable
 from cfdem_collapse.case.templates import render, template_vars, write_files
-from cfdem_collapse.errors import CaseExistsError
+from cfdem_collapse.errors import CaseExistsError, SceneError
 from cfdem_collapse.scene import scaling
 from cfdem_collapse.scene.definition import POUR_HEIGHT_FACTOR, Scene
 from cfdem_collapse.scene.physics import PhysicsPlan, select_physics
@@ -209,14 +209,22 @@ def case_files(scene: Scene, case: Path) -> dict[Path, str]:
     return files
 
 
+def _same_scene(path: Path, scene: Scene) -> bool:
+    try:
+        return Scene.load(path) == scene
+    except SceneError:
+        return False
+
+
 def render_case(scene: Scene, case: Path) -> PhysicsPlan:
     """Render `scene` into the folder `case`; returns the physics the scene gets.
 
-    Raises CaseExistsError if `case` holds another scene, CfdCaseError if the
-    scene cannot become a cfdemSolverPiso case; either way nothing is written.
+    Raises CaseExistsError if `case` holds another scene (compared as scenes: a field the toolkit
+    gained since the case was rendered counts with its default), CfdCaseError if the scene cannot
+    become a cfdemSolverPiso case; either way nothing is written.
     """
     existing = paths.CasePaths(case).scene
-    if existing.exists() and existing.read_text() != scene.to_toml():
+    if existing.exists() and existing.read_text() != scene.to_toml() and not _same_scene(existing, scene):
         raise CaseExistsError(f"{case} holds a different scene ({existing}); choose another --out", path=existing)
     files = case_files(scene, case)
     make_scripts_executable(write_files(files), case)

@@ -254,9 +254,7 @@ def run(case: Path) -> None:
             ddt_alpha=ctx.ddt_voidfraction == "b",  # couplingProperties' useDDTvoidfraction
             controls=from_fv_solution(paths.CasePaths(case).cfd / "system" / "fvSolution"),  # as cfdemSolverPiso
         )
-    coupler = Coupler(
-        fluid, mesh, ctx.rho_f, ctx.nu, ctx.alpha_min, comm, fluid_on_root=on_root, ddt_voidfraction=ctx.ddt_voidfraction
-    )
+    coupler = Coupler(fluid, mesh, ctx.rho_f, ctx.nu, ctx.alpha_min, comm, on_root, ctx.ddt_voidfraction)
     start = 0
     if os.environ.get(paths.RESUME_ENV) == "1":
         t0, time_dir = latest_time(case)

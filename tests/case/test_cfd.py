@@ -21,9 +21,9 @@ import pytest
 
 from cfdem_collapse.case import cfd as cfd_case
 from cfdem_collapse.case.cfd import cfd_plan, render_cfd
+from cfdem_collapse.errors import SceneError
 from cfdem_collapse.run.solver_env import foam_env
 from cfdem_collapse.scene import presets
-from cfdem_collapse.errors import SceneError
 from cfdem_collapse.scene.definition import Fluid, Scene
 from tests.conftest import foam
 
