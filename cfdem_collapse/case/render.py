@@ -219,13 +219,16 @@ def _same_scene(path: Path, scene: Scene) -> bool:
 def render_case(scene: Scene, case: Path) -> PhysicsPlan:
     """Render `scene` into the folder `case`; returns the physics the scene gets.
 
-    Raises CaseExistsError if `case` holds another scene (compared as scenes: a field the toolkit
-    gained since the case was rendered counts with its default), CfdCaseError if the scene cannot
-    become a cfdemSolverPiso case; either way nothing is written.
+    Raises CaseExistsError if `case` holds another scene, CfdCaseError if the scene cannot become a
+    cfdemSolverPiso case; either way nothing is written. A case rendered from the same scene by an
+    earlier version of the toolkit (its scene.toml lacks a field added since, whose default keeps the
+    old behaviour) is left as it was rendered, so that it resumes as it started.
     """
     existing = paths.CasePaths(case).scene
-    if existing.exists() and existing.read_text() != scene.to_toml() and not _same_scene(existing, scene):
-        raise CaseExistsError(f"{case} holds a different scene ({existing}); choose another --out", path=existing)
+    if existing.exists() and existing.read_text() != scene.to_toml():
+        if not _same_scene(existing, scene):
+            raise CaseExistsError(f"{case} holds a different scene ({existing}); choose another --out", path=existing)
+        return select_physics(scene)
     files = case_files(scene, case)
     make_scripts_executable(write_files(files), case)
     return select_physics(scene)
