@@ -21,7 +21,8 @@ import pytest
 
 from cfdem_collapse.case import cfd as cfd_case
 from cfdem_collapse.case.cfd import cfd_plan, render_cfd
-from cfdem_collapse.errors import SceneError
+from cfdem_collapse.case.render import render_case
+from cfdem_collapse.errors import CaseExistsError, SceneError
 from cfdem_collapse.run.solver_env import foam_env
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Fluid, Scene
@@ -460,6 +461,23 @@ def test_continuity_form_reaches_cfdem_and_the_builtin_coupler(ddt: str, tmp_pat
     render_cfd(scene, tmp_path)
     word = value(tmp_path / "CFD", "constant/couplingProperties", "useDDTvoidfraction")
     assert word == ddt == cfd_plan(scene).ddt_voidfraction  # what the built-in coupler reads
+
+
+def test_case_rendered_before_a_field_existed_is_kept_and_resumes(tmp_path: Path) -> None:
+    """A case whose scene.toml predates fluid.ddt_voidfraction is the same scene at the field's default."""
+    scene = presets.preset("inertial", "M", RESOLUTION)
+    render_case(scene, tmp_path)
+    toml = tmp_path / "scene.toml"
+    older = "".join(line for line in toml.read_text().splitlines(True) if not line.startswith("ddt_voidfraction"))
+    assert older != toml.read_text()
+    toml.write_text(older)
+    coupling = tmp_path / "CFD/constant/couplingProperties"
+    coupling.write_text(coupling.read_text().replace("useDDTvoidfraction", "// useDDTvoidfraction"))  # an older template
+    before = {p: p.read_text() for p in tmp_path.rglob("*") if p.is_file()}
+    render_case(scene, tmp_path)  # accepted: nothing rewritten
+    assert {p: p.read_text() for p in tmp_path.rglob("*") if p.is_file()} == before
+    with pytest.raises(CaseExistsError, match="holds a different scene"):
+        render_case(scene.replace(fluid={"ddt_voidfraction": "b"}), tmp_path)
 
 
 def test_unknown_continuity_form_is_refused() -> None:
