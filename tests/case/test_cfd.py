@@ -472,7 +472,7 @@ def test_case_rendered_before_a_field_existed_is_kept_and_resumes(tmp_path: Path
     assert older != toml.read_text()
     toml.write_text(older)
     coupling = tmp_path / "CFD/constant/couplingProperties"
-    coupling.write_text(coupling.read_text().replace("useDDTvoidfraction", "// useDDTvoidfraction"))  # an older template
+    coupling.write_text(coupling.read_text().replace("useDDTvoidfraction", "// useDDTvoidfraction"))  # older template
     before = {p: p.read_text() for p in tmp_path.rglob("*") if p.is_file()}
     render_case(scene, tmp_path)  # accepted: nothing rewritten
     assert {p: p.read_text() for p in tmp_path.rglob("*") if p.is_file()} == before
