@@ -45,9 +45,16 @@ def with_accuracy(table: pd.DataFrame, reference: str) -> pd.DataFrame:
 
 
 def cheapest_within(table: pd.DataFrame, tolerance: float) -> pd.Series:
-    """The finished member of lowest cost whose error is at most `tolerance` (0.05 = 5%)."""
+    """The finished member of lowest cost whose error is at most `tolerance` (0.05 = 5%).
+
+    Only members of the reference's regime compete (a study over regimes, like stiffness, compares
+    each with its own: another regime's runout is no approximation of the reference's).
+    """
     if "error" not in table:
         raise StudyError("the study has no error column: its reference has not finished (`collapse study analyze`)")
+    if "regime" in table and "reference" in table:
+        regime = table.loc[table["id"] == table["reference"], "regime"]
+        table = table[table["regime"] == regime.iloc[0]] if len(regime) else table
     good = table[(table["state"] == "finished") & (table["error"] <= tolerance)]
     if good.empty:
         raise StudyError(f"no member is within {tolerance:.0%} of the reference (smallest error "

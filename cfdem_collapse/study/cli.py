@@ -104,10 +104,13 @@ def analyze(study_dir: Annotated[Path, typer.Argument(help="study folder")]) -> 
         except StudyError as error:
             out.print(f"{error}")
         else:
-            out.print(
-                f"cheapest within {FIDELITY_TOLERANCE:.0%} of {study.reference}: {best['id']} "
-                f"(error {best['error']:.1%}, CPU time {best['cost_fraction']:.1%} of the reference's)"
-            )
+            if best["id"] == study.reference:
+                out.print(f"no member is within {FIDELITY_TOLERANCE:.0%} of {study.reference} for less CPU time")
+            else:
+                out.print(
+                    f"cheapest within {FIDELITY_TOLERANCE:.0%} of {study.reference}: {best['id']} "
+                    f"(error {best['error']:.1%}, CPU time {best['cost_fraction']:.1%} of the reference's)"
+                )
 
 
 @study_app.command("list")
