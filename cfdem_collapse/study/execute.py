@@ -187,7 +187,8 @@ def run_study(
     """Bring every member of the study to finished; returns the members' states at the end.
 
     A member that has not started and whose run a study in `reuse` already made is copied from there
-    (reuse.py) instead of being run.
+    (reuse.py) instead of being run: those finished now, and, on the local executor, those that another
+    study still running finishes before the member's turn comes.
     """
     console = console or Console(stderr=True)
     choices = [e.value for e in Executor]
@@ -227,7 +228,17 @@ def run_study(
         with StudyProgress(console, len(members), done, started) as progress:
             try:
                 if executor == "local":
-                    LocalExecutor(path, jobs or 1).run(tasks, lambda _: progress.update(study, states(study)))
+
+                    def copy_if_made(task: Task) -> bool:
+                        pending = [s for s in states(study) if s.member.id == task.member_id]
+                        source = find_sources(pending, reuse).get(task.member_id)
+                        if source is not None:
+                            copy_in(path, task.member_id, source)
+                            console.print(f"{task.member_id}: copied the run {source.case}, finished meanwhile")
+                        return source is not None
+
+                    local = LocalExecutor(path, jobs or 1, copy_if_made if reuse else None)
+                    local.run(tasks, lambda _: progress.update(study, states(study)))
                 else:
                     job_ids = slurm.submit(path, spec.name, tasks, options or slurm.SlurmOptions())
                     console.print(f"submitted Slurm job(s) {', '.join(job_ids)}")

@@ -60,8 +60,10 @@ def check_jobs(jobs: int, tasks: list[Task], cores: int | None = None) -> None:
 class LocalExecutor:
     """Runs tasks on a thread pool; `stop()` (on Ctrl-C) interrupts the running members cleanly."""
 
-    def __init__(self, study: Path, jobs: int) -> None:
+    def __init__(self, study: Path, jobs: int, instead: Callable[[Task], bool] | None = None) -> None:
+        """``instead(task)``, called as a member's turn comes: True if it made the member otherwise (a copy)."""
         self.study, self.jobs = study, jobs
+        self.instead = instead
         self._running: dict[str, subprocess.Popen[bytes]] = {}
         self._lock = threading.Lock()
         self._stopping = threading.Event()
@@ -71,6 +73,8 @@ class LocalExecutor:
 
         The member is claimed by this (the study's) process for the whole task, gaps between commands included.
         """
+        if self.instead is not None and not self._stopping.is_set() and self.instead(task):
+            return 0
         write_claim(self.study, task.member_id, executor="local", host=platform.node(), pid=os.getpid())
         try:
             return self._run_commands(task)
