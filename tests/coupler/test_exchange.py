@@ -54,6 +54,9 @@ def test_exchange_matches_the_reference_models() -> None:
     assert np.allclose(exchange.ksl, models.cell_sum(cells, k, MESH) / MESH.cell_volume, rtol=1e-13, atol=0)
     us_k = models.cell_average(cells, grains.v, k, MESH)
     assert np.allclose(exchange.us_k, us_k, rtol=1e-12, atol=1e-15)
+    # the grains' volume flux alpha_s Us (dense.C's volume average) of useDDTvoidfraction a
+    js = np.stack([models.cell_sum(cells, volume * grains.v[:, a], MESH) for a in range(3)], axis=1)
+    assert np.allclose(exchange.js, js / MESH.cell_volume, rtol=1e-12, atol=1e-18)
 
 
 def test_exchange_keeps_the_previous_voidfraction_and_grows_its_scratch() -> None:

@@ -481,3 +481,16 @@ def test_step_time(shape, record_property) -> None:
     print(f"\n{shape}: {per_step * 1e3:.1f} ms/step, p iterations {rep.pressure_iterations}")
     assert rep.continuity_error < 1e-9
     assert per_step < 2.0
+
+
+def test_flux_divergence_conserves_volume_and_is_exact_for_linear_fluxes() -> None:
+    """div j of useDDTvoidfraction a: nothing leaves the closed box, and a linear j_x has div = its slope inside."""
+    shape, h = (8, 6, 4), 0.002
+    solver = FluidSolver(shape, h, 1e-6, 1000.0, 1e-4, Boundaries.scene_box())
+    rng = np.random.default_rng(3)
+    div = solver.flux_divergence(rng.normal(size=shape + (3,)))
+    assert abs(div.sum()) < 1e-9 * np.abs(div).sum()  # walls in x, y; periodic z
+    x = solver.cell_centres().reshape(shape + (3,))[..., 0]
+    linear = np.zeros(shape + (3,))
+    linear[..., 0] = 0.5 * x
+    assert np.allclose(solver.flux_divergence(linear)[1:-1], 0.5, rtol=1e-12)
