@@ -172,6 +172,15 @@ def test_render_refuses_another_scene_in_the_case(tmp_path: Path) -> None:
     assert {p: p.read_bytes() for p in case.rglob("*") if p.is_file()} == before
 
 
+def test_fidelity_without_a_finished_reference_says_so(tmp_path: Path) -> None:
+    """The committed viscous study stops before its reference (J19's E at 10 d_p, ~2 CPU-h): nothing to choose."""
+    status, output = invoke(
+        "run", "--regime", "viscous", "--size", "M", "--fidelity", "5pct", "--out", str(tmp_path / "V")
+    )
+    assert status == 2 and "its reference VM-r10-E2.5e8 has not finished" in one_error_line(output)
+    assert not (tmp_path / "V").exists()
+
+
 @pytest.mark.parametrize("regime", ["free-fall", "inertial"])
 def test_fidelity_runs_the_committed_studys_cheapest_settings(regime: str, tmp_path: Path) -> None:
     """`--fidelity 5pct` takes the member studies/results/accuracy_cost_<regime>/ found, carried to size S."""
