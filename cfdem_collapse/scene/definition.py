@@ -87,8 +87,8 @@ class Fluid:
     #: ``a`` takes d(alpha_f)/dt = div(alpha_s U_s), the divergence of the grains' volume flux (explicit
     #: in it: the fast-response hard case, tau_p = T_c / 10, diverges); ``b`` the voidfraction's change
     #: over the CFD step, which jumps by V_p / 29 / V_c whenever a marker point of the divided model
-    #: crosses a cell face, and the jumps become pressure pulses that feed the fluid (the viscous hard
-    #: cases gain more kinetic energy than E_0). IM at h_i = 10 d_p, E x0.01: peak E_kx^p / E_0 0.0104
+    #: crosses a cell face, and the jumps become pressure pulses that feed the fluid (the hard cases VL
+    #: and dense gain more kinetic energy than E_0). IM at h_i = 10 d_p, E x0.01: peak E_kx^p / E_0 0.0104
     #: (off), 0.0091 (a), 0.0168 (b, with E_k^f above E_k^p from the start).
     ddt_voidfraction: str = "off"
 
