@@ -44,14 +44,16 @@ def with_accuracy(table: pd.DataFrame, reference: str) -> pd.DataFrame:
     return out
 
 
-def cheapest_within(table: pd.DataFrame, tolerance: float) -> pd.Series:
-    """The finished member of lowest cost whose error is at most `tolerance` (0.05 = 5%).
+def cheapest_within(table: pd.DataFrame, tolerance: float, reference: str | None) -> pd.Series:
+    """The finished member of lowest cost whose error is at most `tolerance` (0.05 = 5%) of `reference`.
 
     Only members of the reference's regime compete (a study over regimes, like stiffness, compares
     each with its own: another regime's runout is no approximation of the reference's).
     """
     if "error" not in table:
-        raise StudyError("the study has no error column: its reference has not finished (`collapse study analyze`)")
+        raise StudyError(
+            f"no error to choose by: its reference {reference} has not finished (the study says where it stops)"
+        )
     if "regime" in table and "reference" in table:
         regime = table.loc[table["id"] == table["reference"], "regime"]
         table = table[table["regime"] == regime.iloc[0]] if len(regime) else table

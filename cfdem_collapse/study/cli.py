@@ -100,7 +100,7 @@ def analyze(study_dir: Annotated[Path, typer.Argument(help="study folder")]) -> 
         out.print(f"wrote {path}")
     if "error" in table and load_spec(study_dir / SPEC).reference:  # a reference the spec chose, not the default
         try:
-            best = cheapest_within(table, FIDELITY_TOLERANCE)
+            best = cheapest_within(table, FIDELITY_TOLERANCE, study.reference)
         except StudyError as error:
             out.print(f"{error}")
         else:

@@ -72,13 +72,8 @@ def choose(study: Path, tolerance: float) -> Fidelity:
     table_path, spec_path = study / "study.csv", study / "study.toml"
     if not table_path.is_file() or not spec_path.is_file():
         raise StudyError(f"{study}: no committed accuracy-cost study (study.toml and study.csv) to choose from")
-    table, spec = pd.read_csv(table_path), load_spec(spec_path)
-    if "error" not in table:
-        raise StudyError(
-            f"--fidelity: {study} has no error to choose by: its reference {spec.reference} has not finished "
-            "(the study says where it stops)"
-        )
-    best = cheapest_within(table, tolerance)
+    spec = load_spec(spec_path)
+    best = cheapest_within(pd.read_csv(table_path), tolerance, spec.reference)
     member = next(m for m in expand(spec) if m.id == best["id"])
     assert member.scene is not None
     resolution = int(member.values.get("resolution", spec.base.resolution or presets.DEFAULT_RESOLUTION))

@@ -19,6 +19,6 @@ def test_only_members_of_the_references_regime_compete() -> None:
             "cost_fraction": [1.0, 0.3, 0.1],
         }
     )
-    assert cheapest_within(table, 0.05)["id"] == "FM-E0.1"
-    assert cheapest_within(table.assign(regime="free-fall"), 0.05)["id"] == "VM-E1"  # one regime: the cheapest
-    assert cheapest_within(table, 0.01)["id"] == "FM-E1"  # nothing cheaper of its regime: the reference itself
+    assert cheapest_within(table, 0.05, "FM-E1")["id"] == "FM-E0.1"
+    assert cheapest_within(table.assign(regime="free-fall"), 0.05, "FM-E1")["id"] == "VM-E1"  # one regime: the cheapest
+    assert cheapest_within(table, 0.01, "FM-E1")["id"] == "FM-E1"  # nothing cheaper of its regime: the reference itself
