@@ -497,8 +497,9 @@ def _run_commands(
         try:
             with _progress_bar(console, command.name) as hook:
                 status, cpu_time, solver_versions = _execute(command, log, hook)
-        except CommandInterrupted as interrupt:
-            record.update(wall_time=time.perf_counter() - start, cpu_time=interrupt.cpu_time, exit_status="interrupted")
+        except KeyboardInterrupt as interrupt:  # in the command, or while it was being started (no CPU of it then)
+            cpu_time = interrupt.cpu_time if isinstance(interrupt, CommandInterrupted) else 0.0
+            record.update(wall_time=time.perf_counter() - start, cpu_time=cpu_time, exit_status="interrupted")
             manifest.data["status"] = "interrupted"
             manifest.save()
             raise RunError(
