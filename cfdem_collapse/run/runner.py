@@ -38,6 +38,7 @@ from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.case.paths import CFDEM_CHECKPOINT, RESTART_DIR, RESUME_ENV, RUN_OUTPUTS, CasePaths
 from cfdem_collapse.case.render import dem_plan
 from cfdem_collapse.errors import MissingFileError, RunError
+from cfdem_collapse.run.cfdem_build import BUILD_HINT, SOLVER, find_solver
 from cfdem_collapse.run.lock import case_lock
 from cfdem_collapse.run.solver_env import foam_env
 from cfdem_collapse.scene.definition import Scene
@@ -141,7 +142,7 @@ def choose_engine(scene: Scene, engine: Engine | str) -> Engine:
     if engine is Engine.AUTO:
         if not plan.fluid:
             return Engine.LIGGGHTS
-        return Engine.CFDEM if shutil.which("cfdemSolverPiso") else Engine.BUILTIN
+        return Engine.CFDEM if find_solver() is not None else Engine.BUILTIN
     if plan.fluid and engine is Engine.LIGGGHTS:
         raise RunError(
             f"scene {scene.name} needs the fluid ({plan.reason}); engine 'liggghts' runs DEM only: "
@@ -203,12 +204,6 @@ def liggghts_commands(case: Path, scene: Scene, n_procs: int, resume: bool) -> l
     return commands
 
 
-_CFDEM_HINT = (
-    "CFDEMcoupling-PUBLIC 3.8 (built against OpenFOAM-6) is not packaged by Debian: install it and source its "
-    "bashrc so that cfdemSolverPiso is on PATH, or run the scene with --engine builtin"
-)
-
-
 def cfdem_commands(case: Path, scene: Scene, resume: bool, require_solver: bool = True) -> list[Command]:
     """The steps of the case's Allrun: mesh, packing, decomposition, cfdemSolverPiso, reconstruction.
 
@@ -217,7 +212,12 @@ def cfdem_commands(case: Path, scene: Scene, resume: bool, require_solver: bool 
     the solver starts from the latest CFD time (controlDict: startFrom
     latestTime) and LIGGGHTS from the checkpoint written at that time.
     """
-    solver = _which("cfdemSolverPiso", _CFDEM_HINT) if require_solver else "cfdemSolverPiso"
+    found = find_solver()
+    if found is None and require_solver:
+        raise RunError(f"{SOLVER} not found (no CFDEMcoupling build, nor on PATH): {BUILD_HINT}")
+    if found is not None and require_solver:
+        found.check()
+    solver = str(found.executable) if found is not None else SOLVER
     plan = cfd_plan(scene)
     n = plan.n_procs
     cfd = CasePaths(case).cfd
@@ -225,7 +225,8 @@ def cfdem_commands(case: Path, scene: Scene, resume: bool, require_solver: bool 
     if n > 1 and not (cfd / "processor0").exists():
         commands.append(Command("decomposePar", ["decomposePar"], cfd))
     solve = [*_mpi_launcher(n), solver, *(["-parallel"] if n > 1 else [])]
-    commands.append(Command("cfdemSolverPiso", solve, cfd, plan.end_time, foam_progress, _resume_env(case, resume)))
+    env = {**(found.env() if found is not None else {}), **_resume_env(case, resume)}
+    commands.append(Command(SOLVER, solve, cfd, plan.end_time, foam_progress, env))
     if n > 1:
         commands.append(Command("reconstructPar", ["reconstructPar", "-noLagrangian"], cfd))
     return commands

@@ -36,7 +36,7 @@ from cfdem_collapse.errors import StudyError
 from cfdem_collapse.run.lock import live_holder
 from cfdem_collapse.run.runner import latest_restart
 from cfdem_collapse.study.members import Member
-from cfdem_collapse.study.spec import StudySpec
+from cfdem_collapse.study.spec import ENGINE_AXIS, StudySpec
 
 SPEC = "study.toml"
 INDEX = "members.json"
@@ -224,6 +224,7 @@ def member_commands(study: Path, state: MemberState, engine: str, force: bool) -
     assert member.scene is not None
     case = member_dir(study, member.id)
     analyze = [collapse_exe(), "analyze", str(case)]
+    engine = str(member.values.get(ENGINE_AXIS, engine))  # a member's own engine (an axis) wins
     run = [collapse_exe(), "run", str(case), "--engine", engine, "--np", str(member.scene.numerics.n_procs)]
     status = read_manifest(case).get("status")
     if state.state is State.FAILED and status == "finished" and not force:

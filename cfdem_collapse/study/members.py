@@ -15,7 +15,7 @@ from typing import Any
 from cfdem_collapse.errors import StudyError
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Fluid, Scene, SceneError
-from cfdem_collapse.study.spec import PRESET_AXES, StudySpec
+from cfdem_collapse.study.spec import ENGINE_AXIS, PRESET_AXES, StudySpec
 
 #: Short labels of the usual axes in member ids (e.g. FM-r6-E2.5e6-s1); other fields use their own name.
 LABELS = {
@@ -88,6 +88,9 @@ def member_id(name: str, values: dict[str, Any], with_resolution: int | None) ->
     for key, value in values.items():
         if key in ("regime", "size", "resolution"):
             continue  # in the preset's name (e.g. IM) and r<N> already
+        if key == ENGINE_AXIS:
+            parts.append(str(value))  # IM-r10-cfdem
+            continue
         parts.append(f"{LABELS.get(key, key.rpartition('.')[2])}{_short(value)}")
     return _UNSAFE.sub("_", "-".join(parts))
 
@@ -107,7 +110,7 @@ def _base_scene(spec: StudySpec, values: dict[str, Any]) -> tuple[Scene, int | N
 def build_member(spec: StudySpec, values: dict[str, Any]) -> Member:
     """The member of `values`: base scene, then [set], then the member's own values (which win)."""
     preset_values = {k: v for k, v in values.items() if k in PRESET_AXES}
-    fields = {k: v for k, v in values.items() if k not in PRESET_AXES}
+    fields = {k: v for k, v in values.items() if k not in (*PRESET_AXES, ENGINE_AXIS)}
     try:
         base, resolution = _base_scene(spec, preset_values)
     except SceneError as error:  # an unknown regime or size, a resolution below the minimum

@@ -17,7 +17,8 @@
     [axes]                                  # members = the product of these lists
     particles.youngs_modulus = [2.5e6, 5e6]
     numerics.seed = [1, 2]
-    # regime / size / resolution are axes too when the base is a preset
+    # regime / size / resolution are axes too when the base is a preset; `engine` is an axis
+    # (a member's own `collapse run --engine`, e.g. ["builtin", "cfdem"] to compare the two)
 
     # or, instead of [axes], an explicit list:
     # [[members]]
@@ -37,9 +38,13 @@ from pathlib import Path
 from typing import Any
 
 from cfdem_collapse.errors import StudyError
+from cfdem_collapse.run.runner import Engine
 
 #: Axes that choose the preset itself (J19 Table 1: regime x size) and its h_i / d_p.
 PRESET_AXES = ("regime", "size", "resolution")
+#: The axis that chooses how a member is run, not what is simulated: its `collapse run --engine`.
+ENGINE_AXIS = "engine"
+ENGINES = tuple(Engine)
 _TOP_KEYS = {"name", "description", "reference", "engine", "base", "set", "axes", "members"}
 
 
@@ -114,6 +119,10 @@ def parse_spec(text: str, origin: Path) -> StudySpec:
         raise StudyError(f"{origin}: give either [axes] or [[members]], not both")
     if not axes and not members:
         raise StudyError(f"{origin}: no members: give [axes] (their product) or a [[members]] list")
+    engines = [*axes.get(ENGINE_AXIS, []), *(m[ENGINE_AXIS] for m in members if ENGINE_AXIS in m)]
+    for engine in engines:
+        if engine not in ENGINES:
+            raise StudyError(f"{origin}: engine = {engine!r}: choose one of {'|'.join(ENGINES)}")
     preset_keys = {k for k in (*axes, *(k for m in members for k in m)) if k in PRESET_AXES}
     if preset_keys and base.scene_file is not None:
         raise StudyError(
@@ -123,6 +132,8 @@ def parse_spec(text: str, origin: Path) -> StudySpec:
     for key in fixed:
         if key in PRESET_AXES:
             raise StudyError(f"{origin}: set.{key}: {key} belongs in [base] (or [axes])")
+        if key == ENGINE_AXIS:
+            raise StudyError(f"{origin}: set.engine: give the study's engine as the top-level key engine = ...")
     return StudySpec(
         name=name,
         text=text,

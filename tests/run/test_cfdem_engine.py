@@ -1,14 +1,15 @@
-"""`collapse run --engine cfdem`: the command sequence up to cfdemSolverPiso's launch.
+"""`collapse run --engine cfdem`: the command sequence up to cfdemSolverPiso's launch, and the errors.
 
-CFDEMcoupling is not installable here; no test fakes cfdemSolverPiso. What is
-checked: the printed sequence is complete and consistent with the rendered
-case (decomposition, processor grids, mpirun), and the errors are clear.
+These run whether or not CFDEMcoupling is built (`make cfdem`): each hides the build (an empty
+$CFDEM_PREFIX, PATH without cfdemSolverPiso) where it needs the not-built path. The real solver's
+runs are in test_cfdem_runs.py. What is checked: the printed sequence is complete and consistent with
+the rendered case (decomposition, processor grids, mpirun), and the errors are clear.
 """
 
 from __future__ import annotations
 
+import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -18,10 +19,20 @@ from typer.testing import CliRunner
 
 from cfdem_collapse.case.render import render_case
 from cfdem_collapse.cli import app
+from cfdem_collapse.run.cfdem_build import PREFIX_ENV, SOLVER
 from cfdem_collapse.run.solver_env import run_foam
 from cfdem_collapse.scene import presets
 
-pytestmark = pytest.mark.skipif(shutil.which("cfdemSolverPiso") is not None, reason="tests the not-installed path")
+
+@pytest.fixture(autouse=True)
+def no_cfdem(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> dict[str, str]:
+    """The environment of a machine without CFDEMcoupling: an empty build prefix, no solver on PATH."""
+    empty = tmp_path / "no-cfdem"
+    empty.mkdir()
+    monkeypatch.setenv(PREFIX_ENV, str(empty))
+    path = [d for d in os.environ["PATH"].split(os.pathsep) if not (Path(d) / SOLVER).exists()]
+    monkeypatch.setenv("PATH", os.pathsep.join(path))
+    return dict(os.environ)
 
 
 def rendered(tmp_path: Path, n_procs: int) -> Path:
@@ -72,14 +83,30 @@ def test_parallel_sequence_matches_decomposition(tmp_path: Path) -> None:
     assert "blockMesh" not in "\n".join(dry_run(case))
 
 
-def test_missing_solver_names_install_and_alternative(tmp_path: Path) -> None:
+def test_missing_solver_names_the_build_and_alternative(tmp_path: Path, no_cfdem: dict[str, str]) -> None:
     result = subprocess.run(
         [str(Path(sys.executable).with_name("collapse")), "run", str(rendered(tmp_path, 1)), "--engine", "cfdem"],
         capture_output=True,
         text=True,
+        env=no_cfdem,
     )
-    assert result.returncode != 0
-    assert "cfdemSolverPiso not found on PATH" in result.stderr and "--engine builtin" in result.stderr
+    assert result.returncode == 2
+    assert "cfdemSolverPiso not found" in result.stderr
+    assert "make cfdem" in result.stderr and "--engine builtin" in result.stderr
+
+
+def test_auto_runs_the_builtin_coupler_without_a_build(tmp_path: Path) -> None:
+    assert dry_run(rendered(tmp_path, 1), "--engine", "auto")[0] == "engine: builtin"
+
+
+def test_an_unfinished_build_is_refused_with_how_to_finish_it(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    prefix = tmp_path / "half-built"
+    (prefix / "bin").mkdir(parents=True)
+    (prefix / "bin" / SOLVER).write_text("")  # the build stopped before writing its stamp
+    monkeypatch.setenv(PREFIX_ENV, str(prefix))
+    result = CliRunner().invoke(app, ["run", str(rendered(tmp_path, 1)), "--engine", "cfdem"])
+    assert result.exit_code == 2
+    assert "unfinished CFDEMcoupling build" in result.output and "make cfdem" in result.output
 
 
 def test_processor_count_is_the_scenes(tmp_path: Path) -> None:

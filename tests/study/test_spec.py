@@ -79,12 +79,26 @@ def test_fluid_field_on_a_dry_base_adds_the_fluid() -> None:
         ('[base]\nregime = "free-fall"\nsize = "M"\nmesh = 1\n[axes]\nnumerics.seed = [1]\n', "['mesh'] in [base]"),
         ('[base]\nscene = "absent.toml"\n[axes]\nnumerics.seed = [1]\n', "base.scene = 'absent.toml': no such file"),
         ('colour = 1\n[base]\nregime = "free-fall"\nsize = "M"\n', "unknown key(s) ['colour']"),
+        ('[base]\nregime = "inertial"\nsize = "M"\n[axes]\nengine = ["cfdem", "fast"]\n', "engine = 'fast': choose"),
+        ('[base]\nregime = "inertial"\nsize = "M"\n[set]\nengine = "cfdem"\n[axes]\nresolution = [6]\n', "set.engine"),
     ],
 )
 def test_spec_errors_name_the_key(body: str, message: str) -> None:
     with pytest.raises(StudyError) as error:
         spec(body)
     assert message in str(error.value)
+
+
+def test_engine_axis_names_the_members_and_runs_each_on_its_engine(tmp_path: Path) -> None:
+    from cfdem_collapse.study.folder import MemberState, State, member_commands
+
+    body = '[base]\nregime = "inertial"\nsize = "M"\nresolution = 6\n[axes]\nengine = ["builtin", "cfdem"]\n'
+    members = expand(spec(body))
+    assert [m.id for m in members] == ["IM-r6-builtin", "IM-r6-cfdem"]
+    assert members[0].scene == members[1].scene.replace(name=members[0].id)  # the same scene: only the engine differs
+    for member in members:
+        (run, _analyze) = member_commands(tmp_path, MemberState(member, State.PENDING), "auto", force=False)
+        assert run[run.index("--engine") + 1] == member.values["engine"]
 
 
 def test_unknown_reference_and_duplicate_ids() -> None:
