@@ -6,8 +6,12 @@ VENV := .venv
 # slurm-wlm, munge: the single-node cluster of the study tests.
 APT_PACKAGES := liggghts libliggghts3 openfoam openmpi-bin libegl1 libegl-mesa0 slurm-wlm munge
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+# `make cfdem` builds CFDEMcoupling-PUBLIC's cfdemSolverPiso against the packaged OpenFOAM and
+# LIGGGHTS (solvers/cfdem/build.sh): LIGGGHTS' headers, MPI's compiler wrappers and a C++ toolchain.
+CFDEM_APT_PACKAGES := libliggghts-dev libopenmpi-dev g++ make patch bzip2
+CFDEM_PREFIX ?= $(CURDIR)/.cfdem
 
-.PHONY: setup demo check test bench
+.PHONY: setup demo check test bench cfdem
 
 # Debian solvers (and Slurm + munge for the study tests): installed only if one of them is missing;
 # checked again when this Makefile changes.
@@ -17,12 +21,25 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 	else echo "solvers already installed: $(APT_PACKAGES)"; fi
 	@touch $@
 
+# Build dependencies of cfdemSolverPiso, installed the same way.
+.stamp-apt-cfdem: Makefile
+	@if ! dpkg -s $(CFDEM_APT_PACKAGES) >/dev/null 2>&1; then \
+		$(SUDO) apt-get update && $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y $(CFDEM_APT_PACKAGES); \
+	else echo "cfdem build dependencies already installed: $(CFDEM_APT_PACKAGES)"; fi
+	@touch $@
+
 $(VENV)/.installed: pyproject.toml
 	[ -x $(VENV)/bin/python ] || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/pip install -q -e '.[dev]'
 	@touch $@
 
 setup: .stamp-apt $(VENV)/.installed
+
+# CFDEMcoupling-PUBLIC's coupling library and cfdemSolverPiso, built from shared/third_party's tarball
+# (or from the tree named by CFDEM_SRC) and the project's port patch into $(CFDEM_PREFIX): bin/cfdemSolverPiso, env.sh.
+# Each step is skipped when its product exists: a second run takes seconds.
+cfdem: setup .stamp-apt-cfdem
+	solvers/cfdem/build.sh $(CFDEM_PREFIX)
 
 # The main job on the embedded default: a dry collapse (FM) on LIGGGHTS and an inertial one (IM) on the
 # built-in CFD-DEM coupler, both at h_i = 10 d_p, with their figures. A finished case is not run again;
@@ -43,10 +60,10 @@ check: setup
 	$(VENV)/bin/mypy
 
 # Two sessions: tests that host libliggghts in-process (it links Debian's VTK 9.1) never share a
-# process with pyvista (PyPI's VTK 9.7).
-test: setup
-	$(VENV)/bin/python -m pytest -q -m "not liggghts_library"
-	$(VENV)/bin/python -m pytest -q -m liggghts_library
+# process with pyvista (PyPI's VTK 9.7). The cfdem tests run the real cfdemSolverPiso: built first.
+test: setup cfdem
+	CFDEM_PREFIX=$(CFDEM_PREFIX) $(VENV)/bin/python -m pytest -q -m "not liggghts_library"
+	CFDEM_PREFIX=$(CFDEM_PREFIX) $(VENV)/bin/python -m pytest -q -m liggghts_library
 
 bench: setup
 	$(VENV)/bin/python benchmarks/bench_dump_reader.py

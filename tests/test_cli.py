@@ -150,7 +150,9 @@ def test_render_refuses_oversized_n_procs_and_writes_nothing(tmp_path: Path) -> 
 
 def test_refused_run_of_a_preset_writes_nothing(tmp_path: Path) -> None:
     # the built-in coupler splits LIGGGHTS along the periodic width: at most nz = W / cell = 5 ranks here
-    status, output = invoke("run", "--regime", "inertial", "--size", "M", "--np", "6", "--out", str(tmp_path / "c"))
+    status, output = invoke(
+        "run", "--regime", "inertial", "--size", "M", "--engine", "builtin", "--np", "6", "--out", str(tmp_path / "c")
+    )
     assert status == 2 and "--np = 6" in one_error_line(output) and "nz = 5" in one_error_line(output)
     assert not (tmp_path / "c").exists()
 

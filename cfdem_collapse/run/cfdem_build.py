@@ -43,6 +43,7 @@ class CfdemSolver:
 
     executable: Path
     lib: Path | None = None  #: the build's lib/ (None: a user's installation, environment already sourced)
+    source: Path | None = None  #: the CFDEMcoupling-PUBLIC tree it was built from (tutorials/ inside), if known
 
     def env(self) -> dict[str, str]:
         """Variables to add to the solver's environment (LD_LIBRARY_PATH with the build's lib/)."""
@@ -80,6 +81,6 @@ def find_solver(prefix: Path | None = None) -> CfdemSolver | None:
             raise RunError(
                 f"{prefix}: an unfinished CFDEMcoupling build ({STAMP} missing): run `make cfdem` again to finish it"
             )
-        return CfdemSolver(executable, prefix / "lib")
+        return CfdemSolver(executable, prefix / "lib", prefix / "src" / "CFDEMcoupling-PUBLIC")
     on_path = shutil.which(SOLVER)
     return CfdemSolver(Path(on_path)) if on_path else None

@@ -225,11 +225,19 @@ def cfdem_commands(case: Path, scene: Scene, resume: bool, require_solver: bool 
     if n > 1 and not (cfd / "processor0").exists():
         commands.append(Command("decomposePar", ["decomposePar"], cfd))
     solve = [*_mpi_launcher(n), solver, *(["-parallel"] if n > 1 else [])]
-    env = {**(found.env() if found is not None else {}), **_resume_env(case, resume)}
+    env = {**(found.env() if found is not None else {}), **_mpi_yield_env(n), **_resume_env(case, resume)}
     commands.append(Command(SOLVER, solve, cfd, plan.end_time, foam_progress, env))
     if n > 1:
         commands.append(Command("reconstructPar", ["reconstructPar", "-noLagrangian"], cfd))
     return commands
+
+
+def _mpi_yield_env(n_procs: int) -> dict[str, str]:
+    """On several ranks, a waiting rank yields its core (Open MPI busy-polls by default): on a machine shared
+    with other work, a busy-polling rank that loses its core stalls every collective of the DEM's steps."""
+    if n_procs == 1:
+        return {}
+    return {"OMPI_MCA_mpi_yield_when_idle": os.environ.get("OMPI_MCA_mpi_yield_when_idle", "1")}
 
 
 def _resume_env(case: Path, resume: bool) -> dict[str, str]:
@@ -281,10 +289,7 @@ def builtin_commands(case: Path, scene: Scene, resume: bool, n_procs: int | None
         z_split(n, plan.nz, "--np" if n_procs else "numerics.n_procs")
     except ValueError as error:
         raise RunError(str(error)) from None
-    # A waiting rank yields its core (Open MPI busy-polls by default): on a machine shared with other
-    # work, a busy-polling rank that loses its core stalls every collective of the DEM's steps.
-    env = {} if n == 1 else {"OMPI_MCA_mpi_yield_when_idle": os.environ.get("OMPI_MCA_mpi_yield_when_idle", "1")}
-    env.update(_resume_env(case, resume))
+    env = {**_mpi_yield_env(n), **_resume_env(case, resume)}
     module = ["-m", "cfdem_collapse.coupler"] if n == 1 else ["-m", "mpi4py", "-m", "cfdem_collapse.coupler"]
     coupled = Command(
         "coupler",

@@ -1,0 +1,118 @@
+"""The built-in coupler against CFDEMcoupling's cfdemSolverPiso on the same case: time per coupling step.
+
+For each resolution h_i / d_p of the IM preset (E x0.01, as studies/engines.toml), one packing is built,
+then the same grains are released for the same number of CFD steps by `collapse run --engine builtin`
+and `collapse run --engine cfdem`, on 1 and on 2 MPI ranks (the cfdem case rendered with
+numerics.n_procs = 2: decomposePar, mpirun -np 2 cfdemSolverPiso -parallel). Loop times exclude
+start-up: the built-in's from its closing 'coupling split' line (wall and CPU per coupling step, and its
+parts); cfdemSolverPiso's from its log, the ExecutionTime (CPU, rank 0) and ClockTime (wall) of its last
+step minus those of its first, and its split from CFDEMcoupling's standardClock (clockModel
+standardClock in the benchmark's copy of couplingProperties: clockData/<t>/timeEval.txt, seconds per
+section: LIGGGHTS, Coupling, Flow). Ratios cfdem / built-in are printed per rank count.
+
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_engines.py [cfd_steps] [resolutions...]
+
+Needs `make cfdem`. The machine's core count and load average are printed: the 2-rank runs need the
+cores to themselves.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from cfdem_collapse.case.cfd import cfd_plan
+from cfdem_collapse.case.paths import PACKING
+from cfdem_collapse.case.render import render_case
+from cfdem_collapse.coupler.engine import SPLIT_PREFIX
+from cfdem_collapse.run.cfdem_build import find_solver
+from cfdem_collapse.scene import presets
+from cfdem_collapse.scene.definition import Scene
+
+COLLAPSE = str(Path(sys.executable).with_name("collapse"))
+YOUNGS_MODULUS = 2.5e6  # E x0.01, as studies/engines.toml
+#: standardClock's sections reported (clockModel.C's names, as cfdemSolverPiso.C and cfdemCloud.C start them).
+SECTIONS = ("Coupling", "LIGGGHTS", "Flow")
+
+
+def scene(resolution: int, cfd_steps: int, n_procs: int) -> Scene:
+    base = presets.preset("inertial", "M", resolution).replace(particles={"youngs_modulus": YOUNGS_MODULUS})
+    end = cfd_steps * cfd_plan(base).dt
+    return base.replace(numerics={"end_time": end, "n_frames": 1, "n_procs": n_procs})
+
+
+def run(case: Path, *extra: str) -> None:
+    result = subprocess.run([COLLAPSE, "run", str(case), *extra], capture_output=True, text=True)
+    if result.returncode != 0:
+        raise SystemExit(result.stderr[-3000:])
+
+
+def builtin_ms(case: Path) -> dict[str, float]:
+    """Wall and CPU ms per coupling step of the built-in's loop (its closing line), and its parts."""
+    line = next(x for x in (case / "logs/coupler.log").read_text().splitlines() if x.startswith(SPLIT_PREFIX))
+    parts = {k: float(v) for k, v in re.findall(r"(\w+)=([-0-9.eE+]+)", line)}
+    wall = sum(v for k, v in parts.items() if k not in ("reduce", "cpu"))
+    return {"wall": wall, "cpu": parts["cpu"], "DEM": parts["dem"], "fluid": parts["fluid"] + parts["fluid_fields"]}
+
+
+def cfdem_ms(case: Path, cfd_steps: int) -> dict[str, float]:
+    """Wall and CPU ms per CFD step of cfdemSolverPiso's loop (first to last step), and standardClock's split."""
+    log = (case / "logs/cfdemSolverPiso.log").read_text()
+    clocks = [(float(a), float(b)) for a, b in re.findall(r"ExecutionTime = (\S+) s\s+ClockTime = (\S+) s", log)]
+    (cpu0, wall0), (cpu1, wall1) = clocks[0], clocks[-1]
+    steps = len(clocks) - 1
+    out = {"wall": 1e3 * (wall1 - wall0) / steps, "cpu": 1e3 * (cpu1 - cpu0) / steps}
+    evals = sorted((case / "CFD/clockData").glob("*/timeEval.txt"), key=lambda p: float(p.parent.name))
+    if evals:
+        text = evals[-1].read_text()
+        for section in SECTIONS:
+            match = re.search(rf"^{section}\s+\S+\s+(\S+)", text, re.M)  # name, calls, total seconds
+            if match:
+                out[section] = 1e3 * float(match.group(1)) / cfd_steps
+    return out
+
+
+def main() -> None:
+    args = [a for a in sys.argv[1:]]
+    cfd_steps = int(args[0]) if args else 200
+    resolutions = [int(a) for a in args[1:]] or [10, 20]
+    if find_solver() is None:
+        raise SystemExit("cfdemSolverPiso is not built: `make cfdem`")
+    print(f"cores {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}; {cfd_steps} CFD steps, E = {YOUNGS_MODULUS}")
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in resolutions:
+            packing = None
+            for n in (1, 2):
+                rows = {}
+                for engine in ("builtin", "cfdem"):
+                    case = Path(tmp) / f"r{r}-np{n}-{engine}"
+                    render_case(scene(r, cfd_steps, n), case)
+                    if packing is None:
+                        run(case, "--engine", engine)  # the first run also packs
+                        packing = case / PACKING
+                        run(case, "--engine", engine, "--force")  # timed without the packing
+                    else:
+                        (case / PACKING).parent.mkdir(parents=True, exist_ok=True)
+                        shutil.copy(packing, case / PACKING)
+                        if engine == "cfdem":
+                            props = case / "CFD/constant/couplingProperties"
+                            props.write_text(re.sub(r"^clockModel\s+off;", "clockModel standardClock;",
+                                                    props.read_text(), flags=re.M))  # fmt: skip
+                        run(case, "--engine", engine, "--np", str(n))
+                    rows[engine] = builtin_ms(case) if engine == "builtin" else cfdem_ms(case, cfd_steps)
+                b, c = rows["builtin"], rows["cfdem"]
+                print(
+                    f"h_i = {r} d_p, np {n}: built-in {b['wall']:.2f} ms wall / {b['cpu']:.2f} ms CPU per step "
+                    f"(DEM {b['DEM']:.2f}, fluid {b['fluid']:.2f}); cfdemSolverPiso {c['wall']:.2f} / {c['cpu']:.2f} "
+                    + "".join(f", {s} {c[s]:.2f}" for s in SECTIONS if s in c)
+                    + f"; cfdem / built-in: wall {c['wall'] / b['wall']:.2f}, CPU {c['cpu'] / b['cpu']:.2f}"
+                )
+
+
+if __name__ == "__main__":
+    main()

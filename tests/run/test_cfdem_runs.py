@@ -1,0 +1,136 @@
+"""The cfdem engine on the real cfdemSolverPiso (built by `make cfdem`): a short immersed collapse, serial and on
+2 MPI ranks, interrupted and resumed, analysed; and the built-in coupler from the same packing beside it.
+
+Skipped, saying so, where CFDEMcoupling is not built. The scene is the inertial preset at h_i = 6 d_p with
+E x0.01 (~250 grains on a base, 1 inertial time t_I = 250 CFD steps), the scene of the built-in coupler's
+2-rank test (tests/coupler/test_parallel_collapse.py).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cfdem_collapse.case.cfd import cfd_plan
+from cfdem_collapse.case.paths import CFDEM_CHECKPOINT, PACKING
+from cfdem_collapse.case.render import render_case
+from cfdem_collapse.run.cfdem_build import find_solver
+from cfdem_collapse.scene import presets
+from cfdem_collapse.scene.definition import Scene
+from tests.conftest import COLLAPSE, collapse, interruptible, liggghts
+
+pytestmark = pytest.mark.skipif(find_solver() is None, reason="CFDEMcoupling is not built here (`make cfdem`)")
+
+CFD_STEPS = 250
+N_FRAMES = 5
+
+
+def short_scene(n_procs: int = 1) -> Scene:
+    scene = presets.preset("inertial", "M", 6).replace(particles={"youngs_modulus": 2.5e6})
+    end = CFD_STEPS * cfd_plan(scene).dt
+    return scene.replace(name=f"IM-np{n_procs}", numerics={"end_time": end, "n_frames": N_FRAMES, "n_procs": n_procs})
+
+
+@pytest.fixture(scope="module")
+def packing(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The packing restart every case of this module starts from (LIGGGHTS, serial)."""
+    case = tmp_path_factory.mktemp("cfdem") / "packing"
+    render_case(short_scene(), case)
+    liggghts(case / "DEM", "-in", "in.liggghts_init")
+    return case / PACKING
+
+
+def prepared(folder: Path, packing: Path, n_procs: int = 1) -> Path:
+    """A rendered case with the module's packing in place (so only the coupled run is left)."""
+    render_case(short_scene(n_procs), folder)
+    (folder / PACKING).parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(packing, folder / PACKING)
+    return folder
+
+
+def run_and_analyze(case: Path, *extra: str) -> pd.DataFrame:
+    for args in (("run", str(case), *extra), ("analyze", str(case))):
+        result = collapse(*args)
+        assert result.returncode == 0, (result.stdout + result.stderr)[-3000:]
+    return pd.read_csv(case / "post/series.csv")
+
+
+@pytest.fixture(scope="module")
+def serial(packing: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, pd.DataFrame]:
+    case = prepared(tmp_path_factory.mktemp("serial") / "IM", packing)
+    return case, run_and_analyze(case, "--engine", "cfdem")
+
+
+def test_serial_run_is_a_collapse(serial: tuple[Path, pd.DataFrame]) -> None:
+    case, series = serial
+    manifest = json.loads((case / "manifest.json").read_text())
+    assert manifest["engine"] == "cfdem" and manifest["status"] == "finished"
+    assert "OPENFOAM=1912" in manifest["versions"]["openfoam"]
+    solver = next(c for c in manifest["commands"] if c["name"] == "cfdemSolverPiso")
+    assert solver["exit_status"] == 0 and "-parallel" not in solver["argv"]
+    log = Path(solver["log"]).read_text()
+    assert log.count("\nTime = ") == CFD_STEPS and "End" in log
+    scene = short_scene()
+    assert len(series) == N_FRAMES + 1 and series["n_p"].nunique() == 1  # every frame, every grain kept
+    assert series["x_f"].iloc[-1] - series["x_f"].iloc[0] > 0.5 * scene.d_p  # the front has advanced
+    energy = series["Ekx_p"] + series["Eky_p"]
+    assert 1e-3 * series["E0"].iloc[-1] < energy.iloc[-1] < series["E0"].iloc[-1]  # moving, bounded by E_0
+    assert series["Ekx_f"].iloc[-1] > 0  # the fluid energies come from cfdemSolverPiso's U fields
+    assert (case / "figures/kinetic_energy.png").exists() and (case / "figures/snapshots.png").exists()
+    assert (case / CFDEM_CHECKPOINT).exists()
+
+
+def test_two_ranks_follow_one(serial: tuple[Path, pd.DataFrame], packing: Path, tmp_path: Path) -> None:
+    """decomposePar, mpirun -np 2 cfdemSolverPiso -parallel, reconstructPar: the same collapse as one rank
+    (not bitwise: the ranks sum the contacts and the cell fields in another order)."""
+    case = prepared(tmp_path / "IM2", packing, n_procs=2)
+    series = run_and_analyze(case, "--engine", "cfdem", "--np", "2")
+    manifest = json.loads((case / "manifest.json").read_text())
+    names = [c["name"] for c in manifest["commands"]]
+    assert names[-3:] == ["decomposePar", "cfdemSolverPiso", "reconstructPar"]
+    assert (case / "CFD/processor1").is_dir()
+    one = serial[1]
+    assert series["n_p"].iloc[-1] == one["n_p"].iloc[-1]
+    d_p = short_scene().d_p
+    assert np.abs(series["x_f"] - one["x_f"]).max() < 0.5 * d_p
+    e1, e2 = (s["Ekx_p"] + s["Eky_p"] for s in (one, series))
+    assert e2.iloc[-1] == pytest.approx(e1.iloc[-1], rel=0.1)
+
+
+def test_interrupted_run_resumes_from_cfdem_checkpoint(
+    serial: tuple[Path, pd.DataFrame], packing: Path, tmp_path: Path
+) -> None:
+    case = prepared(tmp_path / "IM", packing)
+    process = interruptible(
+        [str(COLLAPSE), "run", str(case), "--engine", "cfdem"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    deadline = time.time() + 300
+    while not (case / CFDEM_CHECKPOINT).exists() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(0.5)  # past the first write time
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode != 0 and "--resume" in stderr
+    assert json.loads((case / "manifest.json").read_text())["status"] == "interrupted"
+    written = sorted(float(p.name) for p in (case / "CFD").iterdir() if p.name[0].isdigit() and float(p.name) > 0)
+    assert written and written[-1] < short_scene().end_time  # stopped part-way, after a write
+
+    series = run_and_analyze(case, "--engine", "cfdem", "--resume")
+    manifest = json.loads((case / "manifest.json").read_text())
+    assert manifest["status"] == "finished"
+    resumed = [c for c in manifest["commands"] if c["name"] == "cfdemSolverPiso"][-1]
+    first = re.search(r"^Time = (\S+)", Path(resumed["log"]).read_text(), re.M)
+    assert first is not None and float(first.group(1)) > written[-1]  # it went on from the last write, not from 0
+    one = serial[1]
+    assert len(series) == len(one) and series["n_p"].iloc[-1] == one["n_p"].iloc[-1]
+    # the restart carries the grains exactly and the fluid to its 10 written digits
+    assert np.abs(series["x_f"] - one["x_f"]).max() < 0.25 * short_scene().d_p
