@@ -107,7 +107,6 @@ def figure(study: Path, found: list[tuple[MemberState, MemberState]], path: Path
                          strict=True):  # fmt: skip
         ax.set_xlabel("$t/t_{regime}$")
         ax.set_ylabel(label)
-    axes[2].set_yscale("log")
     axes[0].legend(fontsize=6, frameon=False)
     fig.suptitle("built-in coupler (solid) against cfdemSolverPiso (dashed), same scenes", fontsize=9)
     fig.savefig(path, dpi=130)

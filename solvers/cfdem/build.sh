@@ -27,7 +27,28 @@ mkdir -p "$PREFIX"
 PREFIX=$(cd "$PREFIX" && pwd)
 
 PATCH_FILE=$here/cfdemcoupling-abedb07-openfoam-v1912.patch
-CFDEM_TARBALL=${CFDEM_TARBALL:-$checkout/../shared/third_party/CFDEMcoupling-PUBLIC-abedb07.tar.gz}
+# The tarball: $CFDEM_TARBALL, else shared/third_party/ beside the checkout or in /work/shared; else a clone of
+# the upstream repository at the same commit (network access), built as CFDEM_SRC.
+CFDEM_COMMIT=abedb0712debed5c055be5aa7262fef62fcf3a62
+if [ -z "${CFDEM_TARBALL:-}" ]; then
+    for candidate in "$checkout/../shared/third_party" /work/shared/third_party; do
+        if [ -f "$candidate/CFDEMcoupling-PUBLIC-abedb07.tar.gz" ]; then
+            CFDEM_TARBALL=$candidate/CFDEMcoupling-PUBLIC-abedb07.tar.gz
+            break
+        fi
+    done
+fi
+if [ -z "${CFDEM_TARBALL:-}" ] && [ -z "${CFDEM_SRC:-}" ]; then
+    clone=$PREFIX/download/CFDEMcoupling-PUBLIC
+    if [ ! -d "$clone/.git" ]; then
+        echo "no CFDEMcoupling tarball found: cloning the upstream repository at ${CFDEM_COMMIT:0:7}"
+        git clone -q https://github.com/CFDEMproject/CFDEMcoupling-PUBLIC "$clone.tmp" &&
+            git -C "$clone.tmp" checkout -q "$CFDEM_COMMIT" && mv "$clone.tmp" "$clone" ||
+            { echo "build.sh: error: no tarball (set CFDEM_TARBALL or CFDEM_SRC) and the clone failed" >&2; exit 1; }
+    fi
+    CFDEM_SRC=$clone
+fi
+CFDEM_TARBALL=${CFDEM_TARBALL:-}
 CFDEM_SRC=${CFDEM_SRC:-}
 NPROCS=${WM_NCOMPPROCS:-2}
 

@@ -25,10 +25,12 @@ from tests.coupler.coupled_scenes import settle
 from tests.coupler.test_verification import difelice_ode
 
 SOLVER = find_solver()
+#: CFDEM's tutorial, in the tree the solver was built from (None: not built here, or a user's own installation).
+TUTORIAL = SOLVER.source / "tutorials/cfdemSolverPiso/settlingTestMPI" if SOLVER and SOLVER.source else None
 pytestmark = [
     pytest.mark.liggghts_library,
     pytest.mark.skipif(
-        SOLVER is None or SOLVER.source is None, reason="CFDEMcoupling is not built here (`make cfdem`)"
+        TUTORIAL is None or not TUTORIAL.is_dir(), reason="no CFDEMcoupling build with its tutorials (`make cfdem`)"
     ),
 ]
 
@@ -40,9 +42,9 @@ T_END = 0.15
 
 def cfdem_settling(folder: Path) -> tuple[np.ndarray, np.ndarray]:
     """Run settlingTestMPI with cfdemSolverPiso (serial); times and vertical velocities of its sphere."""
-    assert SOLVER is not None and SOLVER.source is not None
+    assert SOLVER is not None and TUTORIAL is not None
     case = folder / "settlingTestMPI"
-    shutil.copytree(SOLVER.source / "tutorials/cfdemSolverPiso/settlingTestMPI", case)
+    shutil.copytree(TUTORIAL, case)
     (case / "DEM/post/restart").mkdir(parents=True)
     foam(case / "CFD", "blockMesh")
     env = {**foam_env(), **SOLVER.env(), "PWD": str(case / "CFD")}

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from foamlib import FoamFile
 
 from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.case.paths import CFDEM_CHECKPOINT, PACKING
@@ -34,10 +35,10 @@ CFD_STEPS = 250
 N_FRAMES = 5
 
 
-def short_scene(n_procs: int = 1) -> Scene:
+def short_scene(n_procs: int = 1, cfd_steps: int = CFD_STEPS, n_frames: int = N_FRAMES) -> Scene:
     scene = presets.preset("inertial", "M", 6).replace(particles={"youngs_modulus": 2.5e6})
-    end = CFD_STEPS * cfd_plan(scene).dt
-    return scene.replace(name=f"IM-np{n_procs}", numerics={"end_time": end, "n_frames": N_FRAMES, "n_procs": n_procs})
+    end = cfd_steps * cfd_plan(scene).dt
+    return scene.replace(name=f"IM-np{n_procs}", numerics={"end_time": end, "n_frames": n_frames, "n_procs": n_procs})
 
 
 @pytest.fixture(scope="module")
@@ -49,9 +50,9 @@ def packing(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return case / PACKING
 
 
-def prepared(folder: Path, packing: Path, n_procs: int = 1) -> Path:
+def prepared(folder: Path, packing: Path, n_procs: int = 1, scene: Scene | None = None) -> Path:
     """A rendered case with the module's packing in place (so only the coupled run is left)."""
-    render_case(short_scene(n_procs), folder)
+    render_case(scene or short_scene(n_procs), folder)
     (folder / PACKING).parent.mkdir(parents=True, exist_ok=True)
     shutil.copy(packing, folder / PACKING)
     return folder
@@ -134,3 +135,43 @@ def test_interrupted_run_resumes_from_cfdem_checkpoint(
     assert len(series) == len(one) and series["n_p"].iloc[-1] == one["n_p"].iloc[-1]
     # the restart carries the grains exactly and the fluid to its 10 written digits
     assert np.abs(series["x_f"] - one["x_f"]).max() < 0.25 * short_scene().d_p
+
+
+#: The lifted column's speed (m/s): the grains are moved, not integrated, so both engines see the same grains.
+LIFT = 2e-3
+LIFT_STEPS = 50
+
+
+def lifted_column(folder: Path, packing: Path, engine: str) -> tuple[float, float]:
+    """The packed column lifted at LIFT through the water for LIFT_STEPS CFD steps (LIGGGHTS' fix move instead
+    of nve/sphere); the fluid's momentum source from the grains, sum_c Ksl V_c (Us - U)_y (N), and the pressure
+    under the column's middle minus that at the far end of the base (Pa), at the end."""
+    case = prepared(folder, packing, scene=short_scene(cfd_steps=LIFT_STEPS, n_frames=2))
+    script = case / "DEM/in.liggghts_run"
+    integrated = "fix             integr flowing nve/sphere"
+    assert integrated in script.read_text()
+    script.write_text(script.read_text().replace(integrated, f"fix integr flowing move linear 0.0 {LIFT} 0.0"))
+    result = collapse("run", str(case), "--engine", engine)
+    assert result.returncode == 0, result.stderr[-3000:]
+    ctx = cfd_plan(short_scene())
+    last = max(
+        (p for p in (case / "CFD").iterdir() if p.name[0].isdigit() and (p / "U").exists()), key=lambda p: float(p.name)
+    )
+    field = {name: np.asarray(FoamFile(last / name)["internalField"], float) for name in ("U", "p", "Ksl", "Us")}
+    source = float(np.sum(field["Ksl"] * ctx.cell_size**3 * (field["Us"][:, 1] - field["U"][:, 1])))
+    p = field["p"].reshape(ctx.nz, ctx.ny, ctx.nx) * ctx.rho_f  # blockMesh order: x fastest
+    column = round(short_scene().l_i / ctx.cell_size) // 2
+    return source, float(p[:, 0, column].mean() - p[:, 0, -1].mean())
+
+
+def test_lifted_column_fluid_builtin_and_cfdem(packing: Path, tmp_path: Path) -> None:
+    """The same grains, moved the same way: the fluids of the two engines. Measured: here (h_i = 6 d_p) the built-in
+    coupler's momentum source is 17% above cfdemSolverPiso's and its base suction 2.5% deeper; at h_i = 10 d_p 11-14%
+    and 4-12% over the first 200 steps (README, the built-in coupler against cfdemSolverPiso). The bound holds the
+    two within that measured difference of their fluid discretisations (staggered against collocated cells)."""
+    builtin = lifted_column(tmp_path / "builtin", packing, "builtin")
+    cfdem = lifted_column(tmp_path / "cfdem", packing, "cfdem")
+    for source, suction in (builtin, cfdem):
+        assert source > 0 and suction < 0  # the grains push the fluid up and draw it in under the column
+    assert 0.9 < builtin[0] / cfdem[0] < 1.25
+    assert 0.9 < builtin[1] / cfdem[1] < 1.2
