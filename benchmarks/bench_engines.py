@@ -6,9 +6,9 @@ and `collapse run --engine cfdem`, on 1 and on 2 MPI ranks (the cfdem case rende
 numerics.n_procs = 2: decomposePar, mpirun -np 2 cfdemSolverPiso -parallel). Loop times exclude
 start-up: the built-in's from its closing 'coupling split' line (wall and CPU per coupling step, and its
 parts); cfdemSolverPiso's from its log, the ExecutionTime (CPU, rank 0) and ClockTime (wall) of its last
-step minus those of its first, and its split from CFDEMcoupling's standardClock (clockModel
-standardClock in the benchmark's copy of couplingProperties: clockData/<t>/timeEval.txt, seconds per
-section: LIGGGHTS, Coupling, Flow). Ratios cfdem / built-in are printed per rank count.
+step minus those of its first, and its split from CFDEMcoupling's standardClock (clockModel standardClock
+in the benchmark's copy of couplingProperties: clockData/<t>/timeEval_0.txt, seconds and calls per section:
+LIGGGHTS, Coupling (which includes the LIGGGHTS run), Flow). Ratios cfdem / built-in per rank count.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_engines.py [cfd_steps] [resolutions...]
 
@@ -43,7 +43,7 @@ SECTIONS = ("Coupling", "LIGGGHTS", "Flow")
 def scene(resolution: int, cfd_steps: int, n_procs: int) -> Scene:
     base = presets.preset("inertial", "M", resolution).replace(particles={"youngs_modulus": YOUNGS_MODULUS})
     end = cfd_steps * cfd_plan(base).dt
-    return base.replace(numerics={"end_time": end, "n_frames": 1, "n_procs": n_procs})
+    return base.replace(numerics={"end_time": end, "n_frames": 2, "n_procs": n_procs})
 
 
 def run(case: Path, *extra: str) -> None:
@@ -67,13 +67,11 @@ def cfdem_ms(case: Path, cfd_steps: int) -> dict[str, float]:
     (cpu0, wall0), (cpu1, wall1) = clocks[0], clocks[-1]
     steps = len(clocks) - 1
     out = {"wall": 1e3 * (wall1 - wall0) / steps, "cpu": 1e3 * (cpu1 - cpu0) / steps}
-    evals = sorted((case / "CFD/clockData").glob("*/timeEval.txt"), key=lambda p: float(p.parent.name))
-    if evals:
-        text = evals[-1].read_text()
-        for section in SECTIONS:
-            match = re.search(rf"^{section}\s+\S+\s+(\S+)", text, re.M)  # name, calls, total seconds
-            if match:
-                out[section] = 1e3 * float(match.group(1)) / cfd_steps
+    evals = sorted((case / "CFD/clockData").glob("*/timeEval_0.txt"), key=lambda p: float(p.parent.name))
+    if evals:  # rank 0's sections: name, seconds, calls (clockModel.C)
+        for name, seconds, calls in re.findall(r"^(\w+)\t(\S+)\t(\d+)", evals[-1].read_text(), re.M):
+            if name in SECTIONS:
+                out[name] = 1e3 * float(seconds) / int(calls)
     return out
 
 
