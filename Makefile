@@ -42,7 +42,8 @@ cfdem: setup .stamp-apt-cfdem
 	solvers/cfdem/build.sh $(CFDEM_PREFIX)
 
 # The main job on the embedded default: a dry collapse (FM) on LIGGGHTS and an inertial one (IM) on the
-# built-in CFD-DEM coupler, both at h_i = 10 d_p, with their figures. A finished case is not run again;
+# built-in CFD-DEM coupler (cfdemSolverPiso where `make cfdem` has built it: engine auto), both at h_i = 10 d_p,
+# with their figures. A finished case is not run again;
 # an interrupted one is resumed.
 DEMO_RUNS := runs/demo-FM-r10:free-fall runs/demo-IM-r10:inertial
 

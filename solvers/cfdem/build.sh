@@ -225,9 +225,11 @@ build_wmake() {
 prepare_cfdem_source() {
     rm -rf "$SRC.tmp" && mkdir -p "$SRC.tmp"
     if [ -n "$CFDEM_SRC" ]; then
-        echo "copying ${cfdem_parts[*]} from $CFDEM_SRC"
+        local parts=("${cfdem_parts[@]}")
+        [ -d "$CFDEM_SRC/tutorials/cfdemSolverPiso" ] && parts+=(tutorials/cfdemSolverPiso)
+        echo "copying ${parts[*]} from $CFDEM_SRC"
         tar -C "$CFDEM_SRC" --exclude=.git --exclude=lnInclude --exclude='Make/linux64*' \
-            -cf - "${cfdem_parts[@]}" | tar -C "$SRC.tmp" -xf -
+            -cf - "${parts[@]}" | tar -C "$SRC.tmp" -xf -
     else
         echo "extracting $CFDEM_TARBALL"
         tar -xzf "$CFDEM_TARBALL" -C "$SRC.tmp" --strip-components=1
@@ -293,6 +295,8 @@ fi
 built=false
 if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$want_stamp" ] && [ -x "$PREFIX/bin/cfdemSolverPiso" ]; then
     built=true
+else
+    rm -f "$STAMP"      # written again last: its presence means a finished build
 fi
 
 heading "3/6 CFDEM source ($src_label) + port patch -> $SRC"
