@@ -47,10 +47,12 @@ SCRIPT_TEMPLATES = ("Allrun.j2", "Allrun.parallel.j2")
 #: dividedVoidFraction.C accepts [0.01, 1].
 ALPHA_MIN = 0.3
 
-#: Interpolate fluid values to particle positions (cellPoint / cellPointFace)
-#: in drag, gradP and viscous forces, as ErgunTestMPI does; with it
-#: DiFeliceDrag.C clamps eps_p to [0.3, 1].
-FORCE_INTERPOLATION = True
+#: Fluid values at a grain in drag, gradP and viscous forces: those of its centre cell (False, the force
+#: models' default in CFDEMcoupling, and what the built-in coupler computes) or interpolated to its position
+#: (True: cellPoint; ErgunTestMPI's choice). Measured against the built-in coupler from the same grains:
+#: with True cfdemSolverPiso's Ksl is 0.78 of the built-in's in the column's top cells and 0.45 in the base
+#: layer's (interpolated eps and U), with False they agree to 1% (README, the built-in against cfdemSolverPiso).
+FORCE_INTERPOLATION = False
 
 #: Drag handed to LIGGGHTS as K (uf - v), re-evaluated with the current v at
 #: every DEM step (implForceDEM true + couple/cfd/force/implicit), instead of a

@@ -7,8 +7,9 @@ them costs up to an hour. `collapse study run SPEC --reuse OTHER_STUDY` copies s
 A source member matches when the run its manifest records is the one this member would make: the same
 scene (every field but the name, which is the member id of its own study; a field the toolkit gained since
 the run was made counts with its default, which keeps what the toolkit did before), the same DEM step, step count
-and end time (so a change of the toolkit's defaults does not pass for the same run), and the same engine
-choice in both studies. The run's outputs are copied, not linked (the two studies stay independent:
+and end time (so a change of the toolkit's defaults does not pass for the same run), the same engine
+choice in both studies, and, for a member with an engine of its own (the `engine` axis), a run of that
+engine. The run's outputs are copied, not linked (the two studies stay independent:
 analysing one never rewrites the other); the member keeps its own rendered inputs. Its manifest says where
 the run was made (`reused_from`), and its costs stay those of the run that made it. Only a member that has
 not started (no manifest) is filled. On the local executor a member whose scene a source study is running
@@ -35,6 +36,7 @@ from cfdem_collapse.study.folder import (
     read_manifest,
 )
 from cfdem_collapse.study.members import Member
+from cfdem_collapse.study.spec import ENGINE_AXIS
 
 
 @dataclass(frozen=True)
@@ -64,8 +66,10 @@ def _same_run(manifest: dict[str, Any], member: Member) -> bool:
         recorded = Scene.from_dict(manifest.get("scene", {}))
     except SceneError:
         return False
+    engine = member.values.get(ENGINE_AXIS)  # a member's own engine (an axis): the run must have used it
     return (
         same_scene(recorded, scene)
+        and engine in (None, "auto", manifest.get("engine"))
         and manifest.get("n_steps") == scene.n_steps
         and manifest.get("dt") == scene.dt
         and manifest.get("end_time") == scene.end_time

@@ -253,6 +253,10 @@ def test_coupling_properties_mandatory_keywords(case: tuple[Scene, Path, list[Pa
         if model in force_models:
             assert not set(FATAL_FORCE_KEYS) & set(present), f"{props} uses an obsolete (fatal) key"
     assert not set(FATAL_DIVIDED_KEYS) & set(keywords(cfd, file, "dividedProps"))
+    # the forces take the fluid of the grain's centre cell, as the built-in coupler does (cfd.FORCE_INTERPOLATION)
+    for model in ("DiFeliceDrag", "gradPForce", "viscForce"):
+        if model in force_models:
+            assert value(cfd, file, f"{model}Props/interpolation") == "false", model
     # the DEM script path, relative to CFD/, points at the case's DEM/in.liggghts_run
     liggghts = unquote(value(cfd, file, "twoWayMPIProps/liggghtsPath"))
     assert (cfd / liggghts).resolve() == (case_dir / "DEM" / "in.liggghts_run").resolve()

@@ -101,6 +101,16 @@ def test_engine_axis_names_the_members_and_runs_each_on_its_engine(tmp_path: Pat
         assert run[run.index("--engine") + 1] == member.values["engine"]
 
 
+def test_a_member_with_its_own_engine_reuses_only_a_run_of_that_engine() -> None:
+    from cfdem_collapse.study.reuse import _same_run
+
+    body = '[base]\nregime = "inertial"\nsize = "M"\nresolution = 6\n[axes]\nengine = ["builtin", "cfdem"]\n'
+    builtin, cfdem = expand(spec(body))
+    run = {"scene": builtin.scene.to_dict(), "engine": "builtin", "n_steps": builtin.scene.n_steps,
+           "dt": builtin.scene.dt, "end_time": builtin.scene.end_time}  # fmt: skip
+    assert _same_run(run, builtin) and not _same_run(run, cfdem)  # the same scene, but not the same engine
+
+
 def test_unknown_reference_and_duplicate_ids() -> None:
     with pytest.raises(StudyError, match="reference = 'FM-r9': no such member"):
         expand(spec('reference = "FM-r9"\n[base]\nregime = "free-fall"\nsize = "M"\n[axes]\nresolution = [6]\n'))
