@@ -213,9 +213,9 @@ def cfdem_commands(case: Path, scene: Scene, resume: bool, require_solver: bool 
     latestTime) and LIGGGHTS from the checkpoint written at that time.
     """
     found = find_solver()
-    if found is None and require_solver:
-        raise RunError(f"{SOLVER} not found (no CFDEMcoupling build, nor on PATH): {BUILD_HINT}")
-    if found is not None and require_solver:
+    if require_solver:
+        if found is None:
+            raise RunError(f"{SOLVER} not found (no CFDEMcoupling build, nor on PATH): {BUILD_HINT}")
         found.check()
     solver = str(found.executable) if found is not None else SOLVER
     plan = cfd_plan(scene)
