@@ -13,7 +13,6 @@ from tests.conftest import collapse
 
 SPEC = """\
 name = "regimes"
-engine = "builtin"
 [base]
 size = "M"
 resolution = 6
@@ -28,7 +27,6 @@ regime = ["free-fall", "inertial"]
 #: The inertial member of SPEC under another id (its field given per member instead of in [set]).
 AGAIN = """\
 name = "inertial-again"
-engine = "builtin"
 [base]
 regime = "inertial"
 size = "M"
