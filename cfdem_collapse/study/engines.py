@@ -32,7 +32,7 @@ __all__ = ["TOLERANCES", "analyze", "pairs", "compare"]
 #: Relative tolerance of each quantity, |builtin - cfdem| / |cfdem| (curves: absolute, in l_i or h_i). Two
 #: discretisations of the same equations on the same mesh (a staggered MAC grid against OpenFOAM's collocated
 #: cells with Rhie-Chow fluxes) and the same DEM: the runout and times to 5%, the energy peaks, which depend
-#: on the flow through the packed column's pores, to 10%; the curves to 0.05 l_i (3 grains of the 30 d_p
+#: on the flow through the packed column's pores, to 10%; the curves to 0.05 l_i (1.5 grains at the 30 d_p
 #: column's front).
 TOLERANCES: dict[str, float] = {
     "runout": 0.05,
