@@ -26,10 +26,11 @@ import sys
 import tempfile
 from pathlib import Path
 
+from bench_coupler import CPU, split_of  # the script's folder is on sys.path
+
 from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.case.paths import PACKING
 from cfdem_collapse.case.render import render_case
-from cfdem_collapse.coupler.engine import SPLIT_PREFIX
 from cfdem_collapse.run.cfdem_build import find_solver
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Scene
@@ -52,12 +53,15 @@ def run(case: Path, *extra: str) -> None:
         raise SystemExit(result.stderr[-3000:])
 
 
-def builtin_ms(case: Path) -> dict[str, float]:
-    """Wall and CPU ms per coupling step of the built-in's loop (its closing line), and its parts."""
-    line = next(x for x in (case / "logs/coupler.log").read_text().splitlines() if x.startswith(SPLIT_PREFIX))
-    parts = {k: float(v) for k, v in re.findall(r"(\w+)=([-0-9.eE+]+)", line)}
-    wall = sum(v for k, v in parts.items() if k not in ("reduce", "cpu"))
-    return {"wall": wall, "cpu": parts["cpu"], "DEM": parts["dem"], "fluid": parts["fluid"] + parts["fluid_fields"]}
+def builtin_ms(case: Path, cfd_steps: int) -> dict[str, float]:
+    """Wall and CPU ms per coupling step of the built-in's loop, its DEM and fluid parts (bench_coupler.split_of)."""
+    parts = split_of(case, cfd_steps)
+    return {
+        "wall": parts["total"],
+        "cpu": parts[CPU],
+        "DEM": parts["dem"],
+        "fluid": parts["fluid"] + parts["fluid_fields"],
+    }
 
 
 def cfdem_ms(case: Path, cfd_steps: int) -> dict[str, float]:
@@ -102,7 +106,7 @@ def main() -> None:
                             props.write_text(re.sub(r"^clockModel\s+off;", "clockModel standardClock;",
                                                     props.read_text(), flags=re.M))  # fmt: skip
                         run(case, "--engine", engine, "--np", str(n))
-                    rows[engine] = builtin_ms(case) if engine == "builtin" else cfdem_ms(case, cfd_steps)
+                    rows[engine] = builtin_ms(case, cfd_steps) if engine == "builtin" else cfdem_ms(case, cfd_steps)
                 b, c = rows["builtin"], rows["cfdem"]
                 print(
                     f"h_i = {r} d_p, np {n}: built-in {b['wall']:.2f} ms wall / {b['cpu']:.2f} ms CPU per step "

@@ -24,6 +24,7 @@ from foamlib import FoamFile
 from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.case.paths import CFDEM_CHECKPOINT, PACKING
 from cfdem_collapse.case.render import render_case
+from cfdem_collapse.coupler.engine import latest_time
 from cfdem_collapse.run.cfdem_build import find_solver
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Scene
@@ -122,15 +123,15 @@ def test_interrupted_run_resumes_from_cfdem_checkpoint(
     _, stderr = process.communicate(timeout=120)
     assert process.returncode != 0 and "--resume" in stderr
     assert json.loads((case / "manifest.json").read_text())["status"] == "interrupted"
-    written = sorted(float(p.name) for p in (case / "CFD").iterdir() if p.name[0].isdigit() and float(p.name) > 0)
-    assert written and written[-1] < short_scene().end_time  # stopped part-way, after a write
+    written, where = latest_time(case)
+    assert where is not None and written < short_scene().end_time  # stopped part-way, after a write
 
     series = run_and_analyze(case, "--engine", "cfdem", "--resume")
     manifest = json.loads((case / "manifest.json").read_text())
     assert manifest["status"] == "finished"
     resumed = [c for c in manifest["commands"] if c["name"] == "cfdemSolverPiso"][-1]
     first = re.search(r"^Time = (\S+)", Path(resumed["log"]).read_text(), re.M)
-    assert first is not None and float(first.group(1)) > written[-1]  # it went on from the last write, not from 0
+    assert first is not None and float(first.group(1)) > written  # it went on from the last write, not from 0
     one = serial[1]
     assert len(series) == len(one) and series["n_p"].iloc[-1] == one["n_p"].iloc[-1]
     # the restart carries the grains exactly and the fluid to its 10 written digits
@@ -154,9 +155,8 @@ def lifted_column(folder: Path, packing: Path, engine: str) -> tuple[float, floa
     result = collapse("run", str(case), "--engine", engine)
     assert result.returncode == 0, result.stderr[-3000:]
     ctx = cfd_plan(short_scene())
-    last = max(
-        (p for p in (case / "CFD").iterdir() if p.name[0].isdigit() and (p / "U").exists()), key=lambda p: float(p.name)
-    )
+    _, last = latest_time(case)
+    assert last is not None
     field = {name: np.asarray(FoamFile(last / name)["internalField"], float) for name in ("U", "p", "Ksl", "Us")}
     source = float(np.sum(field["Ksl"] * ctx.cell_size**3 * (field["Us"][:, 1] - field["U"][:, 1])))
     p = field["p"].reshape(ctx.nz, ctx.ny, ctx.nx) * ctx.rho_f  # blockMesh order: x fastest
