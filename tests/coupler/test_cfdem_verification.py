@@ -6,7 +6,8 @@ tutorial's 10 x 50 x 10 mm box of 2.5 mm cells) with the tutorial's sphere and f
 Di Felice terminal velocity integrated here. The tutorial hands the DEM an explicit drag (couple/cfd/force,
 modelType B), the built-in an implicit one (couple/cfd/force/implicit); for one sphere in a cell 32 000 times
 its volume (eps = 1) the two models agree, and at terminal velocity the drag treatment does not matter.
-Skipped, saying so, where CFDEMcoupling is not built.
+Skipped, saying so, where CFDEMcoupling is not built. ErgunTestMPI's bed on both engines lives with the
+built-in's bed tests (tests/coupler/test_verification.py), whose bed and runs it shares.
 """
 
 from __future__ import annotations
