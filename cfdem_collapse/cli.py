@@ -34,8 +34,10 @@ err = Console(stderr=True, soft_wrap=True)
 
 
 def fail(message: str, detail: str = "") -> None:
-    """The one way a command ends in error: `error: message` (+ the failed solver's last log lines), status 2."""
-    err.print(f"[bold red]error:[/] {escape(message)}")
+    """The one way a command ends in error: `error: message` (one such line per line of the message, e.g. each
+    problem of a study spec; + the failed solver's last log lines), status 2."""
+    for line in message.splitlines() or [message]:
+        err.print(f"[bold red]error:[/] {escape(line)}")
     if detail:
         err.print(escape(detail.rstrip("\n")), style="dim", highlight=False)
     raise typer.Exit(2)

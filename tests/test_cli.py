@@ -210,3 +210,64 @@ def test_fidelity_runs_the_committed_studys_cheapest_settings(regime: str, tmp_p
     assert f"member {choice.member} of" in output and f"accuracy_cost_{regime}/study.csv" in output
     assert f"h_i/d_p = {choice.resolution}" in output and choice.error <= 0.05 and choice.cost_fraction < 1
     assert "in.liggghts_init" in output and not case.exists()
+
+
+@pytest.mark.parametrize(
+    ("table", "line", "fragment"),
+    [
+        ("particles", "d_p = inf", "particles.d_p = inf: must be a finite number"),
+        ("particles", "rho_p = nan", "particles.rho_p = nan: must be a finite number"),
+        ("fluid", "mu_f = -inf", "fluid.mu_f = -inf: must be a finite number"),
+        ("numerics", "end_time = nan", "numerics.end_time = nan: must be a finite number"),
+        ("column", "h_i = 0.0", "column.h_i = 0.0: must be > 0"),
+        ("fluid", "mu_f = 0.0", "fluid.mu_f = 0.0: must be > 0"),
+        ("numerics", "dt = -1e-6", "numerics.dt = -1e-06: must be > 0"),
+    ],
+)
+def test_scene_numbers_must_be_finite_and_in_range(tmp_path: Path, table: str, line: str, fragment: str) -> None:
+    scene = tmp_path / "scene.toml"
+    scene.write_text(f"[{table}]\n{line}\n" + ("[fluid]\n" if table != "fluid" else ""))
+    for verb in ("render", "run"):
+        status, output = invoke(verb, "--scene", str(scene), "--out", str(tmp_path / "c"))
+        assert status == 2 and fragment in one_error_line(output)
+    assert not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize("inside", [False, True])
+def test_out_that_is_a_file_or_inside_one_is_refused(tmp_path: Path, inside: bool) -> None:
+    blocker = tmp_path / "notes.txt"
+    blocker.write_text("a user's notes\n")
+    out = blocker / "case" if inside else blocker
+    spec = Path(__file__).resolve().parents[1] / "studies/engines.toml"
+    for args in (
+        ["render", "--regime", "inertial", "--size", "M"],
+        ["run", "--regime", "inertial", "--size", "M"],
+        ["run", "--regime", "inertial", "--size", "M", "--dry-run"],
+        ["study", "run", str(spec)],
+        ["study", "run", str(spec), "--dry-run"],
+    ):
+        status, output = invoke(*args, "--out", str(out))
+        assert status == 2, (args, output)
+        line = one_error_line(output)
+        assert f"--out {out}" in line and ("is inside the file" if inside else "is a file") in line
+    assert blocker.read_text() == "a user's notes\n"
+
+
+def test_a_spec_is_checked_whole_before_anything_is_written(tmp_path: Path) -> None:
+    spec = tmp_path / "sweep.toml"
+    spec.write_text(
+        'name = "sweep"\n[base]\nregime = "inertal"\nsize = "M"\n[set]\nparticles.youngs_modulos = 2.5e6\n'
+        '[axes]\nnumerics.seed = [1, "two"]\nparticles.friction = []\n'
+    )
+    for dry in ([], ["--dry-run"]):
+        status, output = invoke("study", "run", str(spec), "--out", str(tmp_path / "study"), *dry)
+        assert status == 2
+        lines = output.strip().splitlines()
+        assert all(line.startswith("error: ") for line in lines) and "Traceback" not in output
+        text = "\n".join(lines)
+        assert len(lines) == 4, text
+        assert "base.regime: unknown preset regime 'inertal'" in text
+        assert "did you mean 'particles.youngs_modulus'?" in text
+        assert "axes.numerics.seed[1] = 'two': expected int, got str" in text
+        assert "axes.particles.friction = []: must be a non-empty list" in text
+    assert not (tmp_path / "study").exists()

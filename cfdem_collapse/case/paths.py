@@ -20,6 +20,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from cfdem_collapse.errors import OutputExistsError
+
 SCENE = Path("scene.toml")
 MANIFEST = Path("manifest.json")
 LOCK = Path("run.lock")
@@ -123,3 +125,11 @@ class CasePaths:
     def restarts(self) -> list[Path]:
         """The release run's restart files, oldest first."""
         return sorted(self.restart_dir.glob(RESTART_PATTERN), key=lambda p: int(p.name.split(".")[1]))
+
+
+def require_folder(path: Path, option: str = "--out") -> None:
+    """OutputExistsError unless `path` is a folder or can become one: it, or one of its parents, is a file."""
+    for place in (path, *path.parents):
+        if place.exists() and not place.is_dir():
+            where = "is a file" if place == path else f"is inside the file {place}"
+            raise OutputExistsError(f"{option} {path} {where}, not a folder: choose another {option}", path=place)

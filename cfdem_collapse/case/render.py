@@ -199,7 +199,9 @@ def dem_plan(scene: Scene) -> DemPlan:
 
 
 def case_files(scene: Scene, case: Path) -> dict[Path, str]:
-    """Every file of the rendered case and its text (nothing is written)."""
+    """Every file of the rendered case and its text (nothing is written); OutputExistsError if `case` is a
+    file or inside one."""
+    paths.require_folder(case)
     case_paths = paths.CasePaths(case)
     variables = template_vars(dem_plan(scene))
     files = {case_paths.scene: scene.to_toml()}
@@ -219,10 +221,11 @@ def _same_scene(path: Path, scene: Scene) -> bool:
 def render_case(scene: Scene, case: Path) -> PhysicsPlan:
     """Render `scene` into the folder `case`; returns the physics the scene gets.
 
-    Raises CaseExistsError if `case` holds another scene, CfdCaseError if the scene cannot become a
-    cfdemSolverPiso case; either way nothing is written. A case rendered from the same scene by an
-    earlier version of the toolkit (its scene.toml lacks a field added since, whose default keeps the
-    old behaviour) is left as it was rendered, so that it resumes as it started.
+    Raises OutputExistsError if `case` is a file or inside one, CaseExistsError if it holds another
+    scene, CfdCaseError if the scene cannot become a cfdemSolverPiso case; either way nothing is
+    written. A case rendered from the same scene by an earlier version of the toolkit (its scene.toml
+    lacks a field added since, whose default keeps the old behaviour) is left as it was rendered, so
+    that it resumes as it started.
     """
     existing = paths.CasePaths(case).scene
     if existing.exists() and existing.read_text() != scene.to_toml():

@@ -305,10 +305,10 @@ def _section(kind: type, name: str, values: Any) -> Any:
     return kind(**values)
 
 
-def _accepts(kind: Any, value: object) -> bool:
+def accepts(kind: Any, value: object) -> bool:
     """Whether a TOML value fits a field annotation: int, float (an int is a float too), str, X | None."""
     if isinstance(kind, types.UnionType) or typing.get_origin(kind) is typing.Union:
-        return any(_accepts(k, value) for k in typing.get_args(kind))
+        return any(accepts(k, value) for k in typing.get_args(kind))
     if kind is type(None):
         return value is None
     if isinstance(value, bool):
@@ -318,7 +318,8 @@ def _accepts(kind: Any, value: object) -> bool:
     return isinstance(value, kind)
 
 
-def _type_name(kind: Any) -> str:
+def type_name(kind: Any) -> str:
+    """float, int, str, or 'float or int' for a union (None left out)."""
     names = [k.__name__ for k in typing.get_args(kind) if k is not type(None)] if typing.get_args(kind) else []
     return " or ".join(names) if names else getattr(kind, "__name__", str(kind))
 
@@ -327,14 +328,33 @@ def _check_types(kind: type, section: str, values: dict[str, Any]) -> None:
     """SceneError for the first value whose type does not fit its field (d_p = "one": expected float)."""
     hints = typing.get_type_hints(kind)
     for key, value in values.items():
-        if not _accepts(hints[key], value):
-            expected = _type_name(hints[key])
+        if not accepts(hints[key], value):
+            expected = type_name(hints[key])
             raise SceneError(
                 f"{section}.{key} = {value!r}: expected {expected}, got {type(value).__name__}",
                 field=f"{section}.{key}",
                 value=value,
                 limit=expected,
             )
+
+
+#: The scene's sections of fields (the tables of scene.toml).
+SECTIONS: dict[str, type] = {
+    "column": Column,
+    "domain": Domain,
+    "particles": Particles,
+    "fluid": Fluid,
+    "numerics": Numerics,
+}
+
+
+def field_types() -> dict[str, Any]:
+    """Every scene field by its dotted name (``particles.youngs_modulus``) with its type annotation."""
+    return {
+        f"{section}.{name}": kind
+        for section, cls in SECTIONS.items()
+        for name, kind in typing.get_type_hints(cls).items()
+    }
 
 
 def _drop_none(data: dict[str, Any]) -> dict[str, Any]:
@@ -356,6 +376,9 @@ def validate(scene: Scene) -> None:
         obj = getattr(scene, section)
         if obj is not None:
             _check_types(type(obj), section, dataclasses.asdict(obj))
+            for name, value in dataclasses.asdict(obj).items():
+                if isinstance(value, float):  # TOML has inf and nan; no scene number may be either
+                    _require(math.isfinite(value), f"{section}.{name}", value, "must be a finite number")
     for section, obj in (("column", c), ("domain", d), ("particles", p)):
         for f in dataclasses.fields(obj):
             value = getattr(obj, f.name)

@@ -20,6 +20,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeRemainingColumn
 
+from cfdem_collapse.case.paths import require_folder
 from cfdem_collapse.errors import StudyError
 from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.study import slurm
@@ -224,6 +225,7 @@ def run_study(
         raise StudyError(f"--executor {executor}: choose one of {'|'.join(choices)}")
     if executor == "slurm":
         path = path.resolve()  # the job script runs elsewhere, in the study folder: every path in it is absolute
+    require_folder(path)
     members = expand(spec)
     reuse = reuse or []
     check_sources(reuse, spec.engine)

@@ -31,14 +31,17 @@ tables and are flattened back to dotted names.
 
 from __future__ import annotations
 
+import difflib
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from cfdem_collapse.errors import StudyError
+from cfdem_collapse.errors import SceneError, StudyError
 from cfdem_collapse.run.runner import Engine
+from cfdem_collapse.scene import presets
+from cfdem_collapse.scene.definition import accepts, field_types, type_name
 
 #: Axes that choose the preset itself (J19 Table 1: regime x size) and its h_i / d_p.
 PRESET_AXES = ("regime", "size", "resolution")
@@ -96,76 +99,142 @@ def flatten(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 def parse_spec(text: str, origin: Path) -> StudySpec:
-    """Parse spec text; `origin` is the file it came from (scene files are relative to its folder)."""
+    """Parse and check spec text; `origin` is the file it came from (scene files are relative to its folder).
+
+    The whole spec is checked before anything is run or written: every problem (an unknown key, with the
+    nearest valid name; a value of the wrong type; an empty or repeating axis; a base that is neither a
+    preset nor a scene file) is one line of the StudyError. Values in range are the members' business: a
+    member whose scene is invalid is reported and the others run (members.build_member).
+    """
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise StudyError(f"{origin}: not valid TOML: {error}") from None
+    problems: list[str] = []
     unknown = set(data) - _TOP_KEYS
     if unknown:
-        raise StudyError(f"{origin}: unknown key(s) {sorted(unknown)}; expected {sorted(_TOP_KEYS)}")
+        problems.append(f"unknown key(s) {sorted(unknown)}; expected {sorted(_TOP_KEYS)}")
     name = data.get("name")
     if not isinstance(name, str) or not name:
-        raise StudyError(f"{origin}: name = {name!r}: give the study a name (a string)")
-    base = _base(data.get("base"), origin)
-    axes = flatten(data.get("axes", {}))
+        problems.append(f"name = {name!r}: give the study a name (a string)")
+    base = _base(data.get("base"), origin, problems)
+    axes = flatten(_table(data, "axes", problems))
     for key, values in axes.items():
         if not isinstance(values, list) or not values:
-            raise StudyError(f"{origin}: axes.{key} = {values!r}: must be a non-empty list of values")
-        if len(set(map(repr, values))) != len(values):
-            raise StudyError(f"{origin}: axes.{key} = {values!r}: values repeat")
-    members = [flatten(m) for m in data.get("members", [])]
+            problems.append(f"axes.{key} = {values!r}: must be a non-empty list of values")
+        elif len(set(map(repr, values))) != len(values):
+            problems.append(f"axes.{key} = {values!r}: values repeat")
+    listed = data.get("members", [])
+    if not isinstance(listed, list) or not all(isinstance(m, dict) for m in listed):
+        problems.append("members: write each member as a [[members]] table")
+        listed = []
+    members = [flatten(m) for m in listed]
     if axes and members:
-        raise StudyError(f"{origin}: give either [axes] or [[members]], not both")
+        problems.append("give either [axes] or [[members]], not both")
     if not axes and not members:
-        raise StudyError(f"{origin}: no members: give [axes] (their product) or a [[members]] list")
-    engines = [*axes.get(ENGINE_AXIS, []), *(m[ENGINE_AXIS] for m in members if ENGINE_AXIS in m)]
-    for engine in engines:
-        if engine not in ENGINES:
-            raise StudyError(f"{origin}: engine = {engine!r}: choose one of {'|'.join(ENGINES)}")
-    preset_keys = {k for k in (*axes, *(k for m in members for k in m)) if k in PRESET_AXES}
-    if preset_keys and base.scene_file is not None:
-        raise StudyError(
-            f"{origin}: axes {sorted(preset_keys)} choose a preset, but [base] is the scene file {base.scene_file}"
-        )
-    fixed = flatten(data.get("set", {}))
+        problems.append("no members: give [axes] (their product) or a [[members]] list")
+    fixed = flatten(_table(data, "set", problems))
     for key in fixed:
         if key in PRESET_AXES:
-            raise StudyError(f"{origin}: set.{key}: {key} belongs in [base] (or [axes])")
-        if key == ENGINE_AXIS:
-            raise StudyError(f"{origin}: set.engine: give the study's engine as the top-level key engine = ...")
+            problems.append(f"set.{key}: {key} belongs in [base] (or [axes])")
+        elif key == ENGINE_AXIS:
+            problems.append("set.engine: give the study's engine as the top-level key engine = ...")
+    values = [(f"set.{k}", k, v) for k, v in fixed.items() if k not in (*PRESET_AXES, ENGINE_AXIS)]
+    for key, listed_values in axes.items():
+        if isinstance(listed_values, list):
+            values += [(f"axes.{key}[{i}]", key, v) for i, v in enumerate(listed_values)]
+    values += [(f"members[{i}].{k}", k, v) for i, m in enumerate(members) for k, v in m.items()]
+    problems += _value_problems(values, base)
+    engine = data.get("engine", "auto")
+    if engine not in ENGINES:
+        problems.append(f"engine = {engine!r}: choose one of {'|'.join(ENGINES)}")
+    reference = data.get("reference")
+    if reference is not None and not isinstance(reference, str):
+        problems.append(f"reference = {reference!r}: give a member's id (a string)")
+    if problems:
+        raise StudyError("\n".join(f"{origin}: {line}" for line in problems))
     return StudySpec(
-        name=name,
+        name=str(name),
         text=text,
         base=base,
         description=str(data.get("description", "")),
         fixed=fixed,
         axes=axes,
         members=members,
-        reference=data.get("reference"),
-        engine=str(data.get("engine", "auto")),
+        reference=reference,
+        engine=str(engine),
     )
 
 
-def _base(table: Any, origin: Path) -> Base:
+def _table(data: dict[str, Any], key: str, problems: list[str]) -> dict[str, Any]:
+    table = data.get(key, {})
+    if isinstance(table, dict):
+        return table
+    problems.append(f"{key} = {table!r}: expected a table [{key}]")
+    return {}
+
+
+def _value_problems(values: list[tuple[str, str, Any]], base: Base) -> list[str]:
+    """(where, dotted key, value) triples whose key is no scene field or axis, or whose value has the wrong type."""
+    types = field_types()
+    valid = [*PRESET_AXES, ENGINE_AXIS, *types]
+    problems = []
+    for where, key, value in values:
+        if key in types:
+            if not accepts(types[key], value):
+                problems.append(f"{where} = {value!r}: expected {type_name(types[key])}, got {type(value).__name__}")
+        elif key == ENGINE_AXIS:
+            if value not in ENGINES:
+                problems.append(f"{where} = {value!r}: choose one of {'|'.join(ENGINES)}")
+        elif key in PRESET_AXES:
+            if base.scene_file is not None:
+                problems.append(f"{where}: {key} chooses a preset, but [base] is the scene file {base.scene_file}")
+            else:
+                problems += _preset_problems(where, key, value)
+        else:
+            near = difflib.get_close_matches(key, valid, n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else " (write section.field, e.g. particles.youngs_modulus)"
+            problems.append(f"{where}: {key!r} is not a scene field{hint}")
+    return problems
+
+
+def _preset_problems(where: str, key: str, value: Any) -> list[str]:
+    """A preset key's value: a known regime or size, a resolution of at least MIN_RESOLUTION diameters."""
+    if key == "resolution":
+        if isinstance(value, bool) or not isinstance(value, int) or value < presets.MIN_RESOLUTION:
+            return [f"{where} = {value!r}: must be a whole number of diameters >= {presets.MIN_RESOLUTION}"]
+        return []
+    parse = presets.parse_regime if key == "regime" else presets.parse_size
+    try:
+        parse(str(value))
+    except SceneError as error:
+        return [f"{where}: {error}"]
+    return []
+
+
+def _base(table: Any, origin: Path, problems: list[str]) -> Base:
     if not isinstance(table, dict):
-        raise StudyError(f"{origin}: [base] missing: give regime, size (and resolution) of a preset, or scene = FILE")
+        problems.append("[base] missing: give regime, size (and resolution) of a preset, or scene = FILE")
+        return Base()
     unknown = set(table) - {*PRESET_AXES, "scene"}
     if unknown:
-        raise StudyError(
-            f"{origin}: unknown key(s) {sorted(unknown)} in [base]; expected regime, size, resolution or scene"
-        )
+        problems.append(f"unknown key(s) {sorted(unknown)} in [base]; expected regime, size, resolution or scene")
     if "scene" in table:
         if set(table) & set(PRESET_AXES):
-            raise StudyError(f"{origin}: [base] gives both scene and preset keys; choose one")
-        scene_file = (origin.parent / table["scene"]).resolve()
+            problems.append("[base] gives both scene and preset keys; choose one")
+        scene_file = (origin.parent / str(table["scene"])).resolve()
         if not scene_file.is_file():
-            raise StudyError(f"{origin}: base.scene = {table['scene']!r}: no such file ({scene_file})")
+            problems.append(f"base.scene = {table['scene']!r}: no such file ({scene_file})")
         return Base(scene_file=scene_file)
+    for key in PRESET_AXES:
+        if key in table:
+            problems += _preset_problems(f"base.{key}", key, table[key])
     resolution = table.get("resolution")
-    if resolution is not None and not isinstance(resolution, int):
-        raise StudyError(f"{origin}: base.resolution = {resolution!r}: must be a whole number of diameters")
-    return Base(regime=table.get("regime"), size=table.get("size"), resolution=resolution)
+    return Base(
+        regime=table.get("regime"),
+        size=table.get("size"),
+        resolution=resolution if isinstance(resolution, int) else None,
+    )
 
 
 def load_spec(path: Path) -> StudySpec:

@@ -79,7 +79,10 @@ def test_fluid_field_on_a_dry_base_adds_the_fluid() -> None:
         ('[base]\nregime = "free-fall"\nsize = "M"\nmesh = 1\n[axes]\nnumerics.seed = [1]\n', "['mesh'] in [base]"),
         ('[base]\nscene = "absent.toml"\n[axes]\nnumerics.seed = [1]\n', "base.scene = 'absent.toml': no such file"),
         ('colour = 1\n[base]\nregime = "free-fall"\nsize = "M"\n', "unknown key(s) ['colour']"),
-        ('[base]\nregime = "inertial"\nsize = "M"\n[axes]\nengine = ["cfdem", "fast"]\n', "engine = 'fast': choose"),
+        (
+            '[base]\nregime = "inertial"\nsize = "M"\n[axes]\nengine = ["cfdem", "fast"]\n',
+            "axes.engine[1] = 'fast': choose",
+        ),
         ('[base]\nregime = "inertial"\nsize = "M"\n[set]\nengine = "cfdem"\n[axes]\nresolution = [6]\n', "set.engine"),
     ],
 )
