@@ -258,11 +258,18 @@ def run(
 
 @app.command()
 def analyze(case: Annotated[Path, typer.Argument(help="case folder with a finished run")]) -> None:
-    """post/series.csv (t, x_f, y_t, Ekx_p, Eky_p, E0) and figures/*.png from a run's dumps."""
+    """post/series.csv (t, x_f, y_t, Ekx_p, Eky_p, E0) and figures/*.png from a run's dumps.
+
+    A run that was killed, or is still going, may have left its last dump or CFD time half written:
+    the analysis reads every complete frame before it and says what it skipped."""
     # pandas, matplotlib, foamlib: 0.7 s of imports the other verbs skip
     from cfdem_collapse.analysis.report import analyze_case
+    from cfdem_collapse.run.lock import live_holder
 
-    series_path, figures = analyze_case(case)
+    holder = live_holder(case)
+    if holder is not None:
+        out.print(f"note: a run of {case} is going (pid {holder['pid']}): analysing the frames written so far")
+    series_path, figures = analyze_case(case, notify=lambda message: out.print(f"note: {message}"))
     out.print(f"wrote {series_path}")
     for path in figures:
         out.print(f"wrote {path}")

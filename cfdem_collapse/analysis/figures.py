@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from cfdem_collapse.analysis.series import normalized  # noqa: E402
+from cfdem_collapse.files import save_figure
 from cfdem_collapse.scene.definition import Scene  # noqa: E402
 from cfdem_collapse.scene.scaling import Regime  # noqa: E402
 
@@ -28,7 +29,7 @@ def _with_inset(main_x, main_y, inset_x, inset_y, xlabel, ylabel, inset_ylabel, 
     inset.set_xlabel("t (s)", fontsize=7)
     inset.set_ylabel(inset_ylabel, fontsize=7)
     inset.tick_params(labelsize=6)
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -75,7 +76,7 @@ def draw(series: pd.DataFrame, profiles: pd.DataFrame, scene: Scene, out_dir: Pa
     ax.set_title(title, fontsize=9)
     ax.legend(frameon=False)
     paths.append(out_dir / "kinetic_energy.png")
-    fig.savefig(paths[-1], dpi=130)
+    save_figure(fig, paths[-1])
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(6, 2.6), constrained_layout=True)
@@ -97,6 +98,6 @@ def draw(series: pd.DataFrame, profiles: pd.DataFrame, scene: Scene, out_dir: Pa
     ax.set_title(f"{title}: flow-depth profiles", fontsize=9)
     ax.legend(frameon=False, fontsize=7)
     paths.append(out_dir / "deposit_profile.png")
-    fig.savefig(paths[-1], dpi=130)
+    save_figure(fig, paths[-1])
     plt.close(fig)
     return paths

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from cfdem_collapse.errors import OutputExistsError
+from cfdem_collapse.files import save_figure
 from cfdem_collapse.scene import summary
 from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.scene.scaling import CASSAR, COURRECH_DU_PONT, Regime, RegimeBoundaries, classify
@@ -178,6 +179,6 @@ def draw(path: Path, scenes: Sequence[Scene] = (), replace: bool = False) -> Pat
     ]
     fig.legend(handles=handles, loc="outside lower center", fontsize=7, frameon=False)
     ax.set_title("Flow regimes (J19 Fig. 1), shaded by Courrech du Pont's boundaries", fontsize=9)
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path)
     plt.close(fig)
     return path

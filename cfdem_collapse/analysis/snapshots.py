@@ -12,7 +12,7 @@ the grains; all panels share one colour scale and one arrow scale.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -145,10 +145,14 @@ class Snapshot:
         return frame.select(frame["type"] != GRAIN_TYPE)
 
 
-def snapshots(case: Path, scene: Scene, instants: Sequence[float] | None = None) -> list[Snapshot]:
-    """Snapshots of a case at `instants` (in units of the regime time; default J19 Fig. 3's for its regime)."""
+def snapshots(
+    case: Path, scene: Scene, instants: Sequence[float] | None = None, on_torn: Callable[[str], None] | None = None
+) -> list[Snapshot]:
+    """Snapshots of a case at `instants` (in units of the regime time; default J19 Fig. 3's for its regime);
+    `on_torn`: see read_frames."""
     ratios = FIG3_INSTANTS[scene.regime] if instants is None else instants
-    picked = pick_frames(read_frames(CasePaths(case).dumps), [r * scene.regime_time for r in ratios], scene.dt)
+    frames = read_frames(CasePaths(case).dumps, on_torn=on_torn)
+    picked = pick_frames(frames, [r * scene.regime_time for r in ratios], scene.dt)
     fluid = fluid_at(case, scene, [p.time for p in picked])
     return [Snapshot(p, f) for p, f in zip(picked, fluid, strict=True)]
 

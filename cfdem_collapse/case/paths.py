@@ -124,7 +124,12 @@ class CasePaths:
 
     def restarts(self) -> list[Path]:
         """The release run's restart files, oldest first."""
-        return sorted(self.restart_dir.glob(RESTART_PATTERN), key=lambda p: int(p.name.split(".")[1]))
+        return sorted(self.restart_dir.glob(RESTART_PATTERN), key=restart_step)
+
+
+def restart_step(path: Path) -> int:
+    """The step of a release-run restart file (run.<step>.restart)."""
+    return int(path.name.split(".")[1])
 
 
 def require_folder(path: Path, option: str = "--out") -> None:

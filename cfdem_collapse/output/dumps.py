@@ -19,7 +19,7 @@ from __future__ import annotations
 import io
 import mmap
 import re
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -89,6 +89,8 @@ def read_file(path: Path) -> Iterator[Frame]:
             except (ValueError, IndexError):
                 raise DumpFormatError(f"{path}: malformed frame header at byte {start}: {lines[:9]}") from None
             columns = tuple(lines[8].split()[2:])
+            if end == -1 and n_atoms and not data[len(data) - 1 :] == b"\n":
+                raise DumpFormatError(f"{path}, step {step}: ends inside a line (cut while it was written)")
             block = memoryview(data)[body : end if end != -1 else len(data)]
             values = _parse_block(block, len(columns)) if n_atoms else np.empty((0, len(columns)))
             block.release()
@@ -118,16 +120,23 @@ def dump_files(source: Path | str, pattern: str = "dump*") -> list[Path]:
     return files
 
 
-def read_frames(sources: Path | str | Iterable[Path], pattern: str = "dump*") -> Iterator[Frame]:
+def read_frames(
+    sources: Path | str | Iterable[Path], pattern: str = "dump*", on_torn: Callable[[str], None] | None = None
+) -> Iterator[Frame]:
     """Yield frames from a file, a folder of per-frame files (matching `pattern`), or a list of files.
 
     A frame written twice (a resumed run repeats the step it restarted from)
-    is yielded once, the later copy winning.
+    is yielded once, the later copy winning. With `on_torn`, a file that is empty
+    or whose frame is incomplete (LIGGGHTS was writing it when the run was
+    killed, ran out of disk, or it still runs: the last file; or a resumed run
+    was rewriting it) is skipped from that frame on, and `on_torn` gets a line
+    saying which file and why; without `on_torn` it is a DumpFormatError.
     """
     files = dump_files(sources, pattern) if isinstance(sources, (str, Path)) else list(sources)
     pending: Frame | None = None
     for path in files:
-        for frame in read_file(path):
+        frames = _complete_frames(path, on_torn) if on_torn is not None else read_file(path)
+        for frame in frames:
             if pending is not None and frame.step < pending.step:
                 raise DumpFormatError(f"{path}: step {frame.step} goes back in time after {pending.step}")
             if pending is not None and frame.step > pending.step:
@@ -135,3 +144,13 @@ def read_frames(sources: Path | str | Iterable[Path], pattern: str = "dump*") ->
             pending = frame
     if pending is not None:
         yield pending
+
+
+def _complete_frames(path: Path, on_torn: Callable[[str], None]) -> Iterator[Frame]:
+    """read_file's frames up to the first incomplete one (or none of an empty file), which on_torn hears of."""
+    try:
+        if path.stat().st_size == 0:
+            raise DumpFormatError(f"{path}: empty")
+        yield from read_file(path)
+    except DumpFormatError as error:
+        on_torn(f"skipped the incomplete dump {path.name}: {error}")

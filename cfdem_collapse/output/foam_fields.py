@@ -34,7 +34,7 @@ from __future__ import annotations
 import json
 import math
 import re
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -259,6 +259,17 @@ def _components(file: FoamFieldFile) -> int:
     return _COMPONENTS[match.group(1)]
 
 
+def _require_complete(path: Path) -> None:
+    """FluidOutputError for an ASCII field file cut while it was written (a killed run, a full disk): its
+    brackets do not close. Checked here because foamlib's parser (1.7) takes exponential time to refuse
+    such a file (2 kB of a cut 14 kB U file: no answer in 20 s)."""
+    data = path.read_bytes()
+    if b"binary" in data[:4096]:  # a binary list may hold any byte
+        return
+    if data.count(b"(") != data.count(b")") or data.count(b"{") != data.count(b"}"):
+        raise FluidOutputError(f"{path}: incomplete (its brackets do not close): cut while it was written")
+
+
 def read_internal_field(path: Path, n_cells: int | None = None) -> np.ndarray:
     """Internal field of one OpenFOAM field file: (n_cells,) for scalars, (n_cells, k) otherwise.
 
@@ -268,6 +279,8 @@ def read_internal_field(path: Path, n_cells: int | None = None) -> np.ndarray:
     path = Path(path)
     if not path.is_file() and path.with_name(path.name + ".gz").is_file():
         path = path.with_name(path.name + ".gz")
+    if path.suffix != ".gz":
+        _require_complete(path)
     file = FoamFieldFile(path)
     k = _components(file)
     values = np.asarray(file.internal_field, dtype=np.float64)
@@ -321,7 +334,9 @@ def _scene_of(case: Path) -> Scene | None:
     return None
 
 
-def fluid_energies(case: Path | str, rho_f: float | None = None) -> pd.DataFrame:
+def fluid_energies(
+    case: Path | str, rho_f: float | None = None, on_torn: Callable[[str], None] | None = None
+) -> pd.DataFrame:
     """E_kx^f, E_ky^f (eq. 25) at every CFD time holding U: a DataFrame of ENERGY_COLUMNS.
 
     `case` is a case folder (with CFD/ and scene.toml) or an OpenFOAM case;
@@ -329,7 +344,9 @@ def fluid_energies(case: Path | str, rho_f: float | None = None) -> pd.DataFrame
     starts at 0 at the release (the coupled run starts the CFD clock there).
     voidfraction is read at the same time; a time that has U but no
     voidfraction is an error (cfdemSolverPiso writes both), not alpha_f = 1.
-    Empty (no rows) if the case has no time holding U.
+    Empty (no rows) if the case has no time holding U. With `on_torn`, a last
+    time whose files are incomplete (a run killed, or still running, while it
+    wrote them) is left out and `on_torn` told why; without it, it is an error.
     """
     case = Path(case)
     cfd = cfd_dir(case)
@@ -340,14 +357,21 @@ def fluid_energies(case: Path | str, rho_f: float | None = None) -> pd.DataFrame
         rho_f = scene.fluid.rho_f
     volumes: dict[bool, np.ndarray] = {}
     rows = []
-    for time in foam_times(cfd):
+    times = foam_times(cfd)
+    for time in times:
         if time.decomposed not in volumes:
             volumes[time.decomposed] = cell_volumes(cfd, time.decomposed)
-        u = read_field(cfd, VELOCITY, time)
         try:
-            alpha = read_field(cfd, VOIDFRACTION, time)
-        except FileNotFoundError:
-            raise FluidOutputError(f"{cfd}: time {time.name} has U but no voidfraction") from None
+            u = read_field(cfd, VELOCITY, time)
+            try:
+                alpha = read_field(cfd, VOIDFRACTION, time)
+            except FileNotFoundError:
+                raise FluidOutputError(f"{cfd}: time {time.name} has U but no voidfraction") from None
+        except FluidOutputError as error:
+            if on_torn is None or time is not times[-1]:
+                raise
+            on_torn(f"skipped the incomplete CFD time {time.name}: {error}")
+            continue
         rows.append((time.time, *kinetic_energies(u, alpha, volumes[time.decomposed], rho_f)))
     return pd.DataFrame(rows, columns=ENERGY_COLUMNS)
 
@@ -371,17 +395,19 @@ def match_times(frame_times: np.ndarray, cfd_times: np.ndarray, tolerance: float
     return np.where(distance[np.arange(len(frame_times)), nearest] <= tolerance, nearest, -1)
 
 
-def merge_fluid_energies(table: pd.DataFrame, case: Path | str, scene: Scene) -> pd.DataFrame:
+def merge_fluid_energies(
+    table: pd.DataFrame, case: Path | str, scene: Scene, on_torn: Callable[[str], None] | None = None
+) -> pd.DataFrame:
     """`table` (a particle series with column t) with Ekx_f, Eky_f added, one value per frame time.
 
     Each frame takes the CFD time directory within TIME_MATCH_FRACTION DEM
     steps of its time (NaN if there is none). Without CFD output (no CFD/, or
     nothing written after 0/: see has_fluid_output) the table is returned
-    unchanged, without the columns.
+    unchanged, without the columns. `on_torn`: see fluid_energies.
     """
     if scene.fluid is None or not has_fluid_output(case):
         return table
-    energies = fluid_energies(case, scene.fluid.rho_f)
+    energies = fluid_energies(case, scene.fluid.rho_f, on_torn)
     index = match_times(table["t"].to_numpy(), energies["t"].to_numpy(), TIME_MATCH_FRACTION * scene.dt)
     out = table.copy()
     for column in ENERGY_COLUMNS[1:]:

@@ -35,9 +35,10 @@ from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeRemaining
 
 from cfdem_collapse import __version__
 from cfdem_collapse.case.cfd import cfd_plan
-from cfdem_collapse.case.paths import CFDEM_CHECKPOINT, RESTART_DIR, RESUME_ENV, RUN_OUTPUTS, CasePaths
+from cfdem_collapse.case.paths import CFDEM_CHECKPOINT, RESTART_DIR, RESUME_ENV, RUN_OUTPUTS, CasePaths, restart_step
 from cfdem_collapse.case.render import dem_plan
 from cfdem_collapse.errors import MissingFileError, RunError
+from cfdem_collapse.files import write_text
 from cfdem_collapse.run.cfdem_build import BUILD_HINT, SOLVER, find_solver
 from cfdem_collapse.run.lock import case_lock
 from cfdem_collapse.run.solver_env import foam_env
@@ -116,9 +117,7 @@ class Manifest:
         return cls(path, json.loads(path.read_text()) if path.exists() else {})
 
     def save(self) -> None:
-        tmp = self.path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(self.data, indent=2, default=str))
-        tmp.replace(self.path)
+        write_text(self.path, json.dumps(self.data, indent=2, default=str))
 
     @property
     def status(self) -> str | None:
@@ -153,10 +152,28 @@ def choose_engine(scene: Scene, engine: Engine | str) -> Engine:
     return engine
 
 
+def last_thermo_step(logs: list[Path]) -> int | None:
+    """The last step of a LIGGGHTS thermo row in any of the logs (None: no row)."""
+    steps = [int(row.group(1)) for log in logs for line in log.read_text(errors="replace").splitlines()
+             if (row := _THERMO_ROW.match(line))]  # fmt: skip
+    return max(steps, default=None)
+
+
 def latest_restart(case: Path) -> Path | None:
-    """Newest LIGGGHTS restart file of an interrupted DEM-only run."""
-    files = CasePaths(case).restarts()
-    return files[-1] if files else None
+    """Newest complete LIGGGHTS restart file of an interrupted DEM-only run (None: none).
+
+    LIGGGHTS writes and closes a step's restart file before that step's thermo row (LAMMPS's
+    output.cpp, Output::write: "do dump/restart before thermo"), so a restart whose step a release log's
+    thermo row has reached is complete. A newer one may have been cut by a kill or a full disk, and
+    LIGGGHTS' read_restart does not notice a file that is short by its last atoms (measured: 100 bytes
+    off a 255 kB restart read without an error): it is passed over, and kept.
+    """
+    case_paths = CasePaths(case)
+    horizon = last_thermo_step(sorted(case_paths.logs.glob("release*.log")))
+    if horizon is None:
+        return None
+    complete = [f for f in case_paths.restarts() if restart_step(f) <= horizon]
+    return complete[-1] if complete else None
 
 
 def _mpi_launcher(n_procs: int) -> list[str]:
@@ -371,7 +388,8 @@ def _stop(process: subprocess.Popen[str], grace: float = 20.0) -> float:
 def _execute(command: Command, log: Path, on_progress: ProgressHook) -> tuple[int, float, dict[str, str]]:
     """Run one command, teeing its output to `log`; returns (exit status, CPU seconds, solver versions)."""
     versions: dict[str, str] = {}
-    with open(log, "w", encoding="utf-8") as sink:
+    # line-buffered: a killed run leaves every line it had read in the log (latest_restart trusts them)
+    with open(log, "w", encoding="utf-8", buffering=1) as sink:
         process = subprocess.Popen(
             command.argv,
             cwd=command.cwd,

@@ -15,6 +15,7 @@ from typing import Any
 
 import pandas as pd
 
+from cfdem_collapse.files import replacing
 from cfdem_collapse.output.packing_log import packed_column
 from cfdem_collapse.scene.physics import select_physics
 from cfdem_collapse.study.accuracy import with_accuracy
@@ -78,6 +79,8 @@ def study_table(study: Path, states: list[MemberState], reference: str | None) -
 
 def write_table(study: Path, table: pd.DataFrame) -> list[Path]:
     """study.csv and study.parquet (pyarrow)."""
-    table.to_csv(study / "study.csv", index=False)
-    table.to_parquet(study / "study.parquet", index=False)
+    with replacing(study / "study.csv") as temporary:
+        table.to_csv(temporary, index=False)
+    with replacing(study / "study.parquet") as temporary:
+        table.to_parquet(temporary, index=False)
     return [study / "study.csv", study / "study.parquet"]

@@ -22,6 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from cfdem_collapse.analysis.series import normalized  # noqa: E402
+from cfdem_collapse.files import replacing, save_figure
 from cfdem_collapse.study.collect import read_series  # noqa: E402
 from cfdem_collapse.study.folder import MemberState, State  # noqa: E402
 from cfdem_collapse.study.metrics import difference_to_reference  # noqa: E402
@@ -109,7 +110,7 @@ def figure(study: Path, found: list[tuple[MemberState, MemberState]], path: Path
         ax.set_ylabel(label)
     axes[0].legend(fontsize=6, frameon=False)
     fig.suptitle("built-in coupler (solid) against cfdemSolverPiso (dashed), same scenes", fontsize=9)
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -120,6 +121,7 @@ def analyze(study: Path, table: pd.DataFrame, states: list[MemberState]) -> list
     if not found:
         return []
     rows = [row for builtin, cfdem in found for row in compare(study, table, builtin, cfdem)]
-    pd.DataFrame(rows).to_csv(study / "engines.csv", index=False)
+    with replacing(study / "engines.csv") as temporary:
+        pd.DataFrame(rows).to_csv(temporary, index=False)
     (study / "figures").mkdir(exist_ok=True)
     return [study / "engines.csv", figure(study, found, study / "figures" / "engines.png")]

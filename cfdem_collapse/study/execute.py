@@ -22,6 +22,7 @@ from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeRemaining
 
 from cfdem_collapse.case.paths import require_folder
 from cfdem_collapse.errors import StudyError
+from cfdem_collapse.files import write_text
 from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.study import slurm
 from cfdem_collapse.study.collect import study_table, write_table
@@ -81,7 +82,7 @@ def write_index(spec: StudySpec, path: Path, members: list[Member]) -> None:
         "engine": spec.engine,
         "members": [{"id": m.id, "values": m.values, "error": m.error} for m in members],
     }
-    (path / INDEX).write_text(json.dumps(index, indent=2))
+    write_text(path / INDEX, json.dumps(index, indent=2))
 
 
 def open_study(path: Path) -> Study:

@@ -13,6 +13,7 @@ import pandas as pd  # noqa: E402
 
 from cfdem_collapse.analysis import phase_diagram  # noqa: E402
 from cfdem_collapse.analysis.series import normalized  # noqa: E402
+from cfdem_collapse.files import save_figure
 from cfdem_collapse.study.accuracy import FIDELITY_TOLERANCE  # noqa: E402
 from cfdem_collapse.study.collect import read_series  # noqa: E402
 from cfdem_collapse.study.folder import MemberState, State  # noqa: E402
@@ -34,7 +35,7 @@ def curves(study: Path, states: list[MemberState], reference: str | None, path: 
     b.set_ylabel("$(y_t - h_i)/h_i$")
     a.legend(fontsize=6, frameon=False)
     fig.suptitle(f"members (reference {reference}, thick)", fontsize=9)
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -57,7 +58,7 @@ def cost(table: pd.DataFrame, path: Path) -> Path:
         b.legend(frameon=False)
     b.set_xlabel("run wall time (s)")
     b.set_ylabel("max |difference to reference|")
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -77,7 +78,7 @@ def accuracy_cost(table: pd.DataFrame, tolerance: float, path: Path) -> Path:
     ax.set_xlabel("CPU time / reference's")
     ax.set_ylabel("error in runout (% of the reference's)")
     ax.legend(frameon=False, fontsize=8)
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 

@@ -16,6 +16,7 @@ from typing import Any
 
 import pandas as pd
 
+from cfdem_collapse.files import replacing
 from cfdem_collapse.scene.scaling import Regime
 from cfdem_collapse.study.folder import MemberState, State
 
@@ -67,5 +68,6 @@ def analyze(study: Path, table: pd.DataFrame, states: list[MemberState]) -> list
     out = signatures(table, states)
     if out.empty:
         return []
-    out.to_csv(study / "signatures.csv", index=False)
+    with replacing(study / "signatures.csv") as temporary:
+        out.to_csv(temporary, index=False)
     return [study / "signatures.csv"]

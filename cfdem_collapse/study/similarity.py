@@ -27,6 +27,7 @@ import pandas as pd  # noqa: E402
 from cfdem_collapse.analysis.figures import TIME_LABEL  # noqa: E402
 from cfdem_collapse.analysis.series import normalized  # noqa: E402
 from cfdem_collapse.analysis.snapshots import FIG3_INSTANTS  # noqa: E402
+from cfdem_collapse.files import replacing, save_figure
 from cfdem_collapse.scene.definition import Scene  # noqa: E402
 from cfdem_collapse.scene.scaling import Regime  # noqa: E402
 from cfdem_collapse.study.collect import read_series  # noqa: E402
@@ -120,7 +121,7 @@ def draw_curves(runs: list[Run], path: Path) -> Path:
             ax.set_ylabel(f"{name}: " + ("$(x_f - l_i)/l_i$" if column == "x_f" else "$(y_t - h_i)/h_i$"))
             ax.set_title(regime.value, fontsize=9)
             ax.legend(frameon=False, fontsize=7)
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -147,7 +148,7 @@ def draw_profiles(runs: list[Run], path: Path) -> Path:
             ax.set_ylabel("$h/h_i$")
             ax.set_xlim(0, None)
         axes[k][0].legend(frameon=False, fontsize=6)
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -168,7 +169,7 @@ def draw_energies(runs: list[Run], path: Path) -> Path:
         ax.set_ylabel("$E^p_{kx}/E_0$ (solid), $E^p_{ky}/E_0$ (dashed)")
         ax.set_title(regime.value, fontsize=9)
         ax.legend(frameon=False, fontsize=7)
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -178,7 +179,8 @@ def analyze(study: Path, states: list[MemberState]) -> list[Path]:
     runs = finished_runs(study, states)
     if not varies_size(runs):
         return []
-    scores(runs).to_csv(study / "similarity.csv", index=False)
+    with replacing(study / "similarity.csv") as temporary:
+        scores(runs).to_csv(temporary, index=False)
     out = study / "figures"
     out.mkdir(exist_ok=True)
     return [

@@ -21,6 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from cfdem_collapse.analysis.figures import TIME_LABEL  # noqa: E402
+from cfdem_collapse.files import replacing, save_figure
 from cfdem_collapse.study.collect import read_series  # noqa: E402
 from cfdem_collapse.study.folder import MemberState  # noqa: E402
 from cfdem_collapse.study.metrics import difference_to_reference  # noqa: E402
@@ -89,7 +90,7 @@ def draw(study: Path, states: list[MemberState], path: Path) -> Path:
         deposit.legend(frameon=False, fontsize=7)
         energy.set_xlabel(TIME_LABEL[regime])
         energy.set_ylabel("$E^p_{kx}/E_0$ (solid), $E^p_{ky}/E_0$ (dashed)")
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -99,6 +100,7 @@ def analyze(study: Path, states: list[MemberState], metrics: pd.DataFrame) -> li
     rows = table(study, states, metrics)
     if rows.empty:
         return []
-    rows.to_csv(study / "stiffness.csv", index=False)
+    with replacing(study / "stiffness.csv") as temporary:
+        rows.to_csv(temporary, index=False)
     (study / "figures").mkdir(exist_ok=True)
     return [study / "stiffness.csv", draw(study, states, study / "figures" / "stiffness.png")]

@@ -59,6 +59,9 @@ def test_malformed_dump_is_refused(tmp_path: Path, dumps: Path) -> None:
     with pytest.raises(DumpFormatError, match="malformed frame header"):
         list(read_frames(bad))
     truncated = tmp_path / "dump.truncated"
-    truncated.write_text(text[: len(text) - 200])
+    truncated.write_text(text[: len(text) - 200])  # inside an atom line
+    with pytest.raises(DumpFormatError, match="ends inside a line"):
+        list(read_frames(truncated))
+    truncated.write_text(text[: text.rindex("\n", 0, len(text) - 200) + 1])  # at a line's end: atoms missing
     with pytest.raises(DumpFormatError, match="values for"):
         list(read_frames(truncated))

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import shutil
 from pathlib import Path
+from time import perf_counter
 
 import numpy as np
 import pandas as pd
@@ -422,6 +423,33 @@ def test_series_gets_fluid_energies_at_frame_times(
         assert not fluid.has_fluid_output(case)
         table = pd.read_csv(analyze_case(case, pictures=False)[0])
         assert "Ekx_f" not in table and "Eky_f" not in table and len(table) == N_STEPS // WRITE_EVERY + 1
+
+
+def test_analysis_of_a_killed_run_skips_its_cut_cfd_time_and_dump(
+    runs: dict[tuple[str, int], Path], scene: Scene, tmp_path: Path
+) -> None:
+    """A run killed while it wrote its last CFD time and dump: the analysis reads everything before them,
+    names what it skipped, and refuses (strict) without a `notify`. The cut U file is refused in
+    milliseconds (foamlib 1.7 alone takes exponential time over a cut list: >20 s for 2 kB)."""
+    every = DEM_STEPS_PER_CFD_STEP * WRITE_EVERY
+    case = tmp_path / "killed"
+    shutil.copytree(runs[("ascii", 1)], case)
+    resting_grain_dumps(case / DUMP_DIR, scene.dt, every, N_STEPS * DEM_STEPS_PER_CFD_STEP)
+    last_time = fluid.foam_times(case / "CFD")[-1]
+    u_file = case / "CFD" / last_time.name / "U"
+    u_file.write_bytes(u_file.read_bytes()[: len(u_file.read_bytes()) // 3])
+    dump = sorted((case / DUMP_DIR).glob("dump*"), key=lambda p: int(p.name.split(".")[1]))[-1]
+    dump.write_bytes(dump.read_bytes()[:-7])
+    with pytest.raises(fluid.FluidOutputError, match="incomplete"):
+        fluid.fluid_energies(case)
+    notes: list[str] = []
+    start = perf_counter()
+    table = pd.read_csv(analyze_case(case, pictures=False, notify=notes.append)[0])
+    assert perf_counter() - start < 30
+    assert len(table) == N_STEPS // WRITE_EVERY  # all frames but the cut one
+    assert not table["Ekx_f"].isna().any()  # each complete frame has its complete CFD time
+    assert any(f"incomplete CFD time {last_time.name}" in n for n in notes)
+    assert any(f"incomplete dump {dump.name}" in n for n in notes)
 
 
 def test_match_times() -> None:

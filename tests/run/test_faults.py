@@ -1,0 +1,163 @@
+"""Crash consistency on the real LIGGGHTS: what a killed run leaves is read up to its last complete frame and
+resumed from its last complete restart.
+
+A run is killed with SIGKILL on its whole process group (`collapse run` and LIGGGHTS: what a cluster's time
+limit, an OOM kill or a lost node does) at random moments, many times over, and the cuts a kill can make
+while LIGGGHTS writes (a dump, a restart) are also made on purpose, on real output, so that each one is
+tested whatever the random kills happen to hit.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from cfdem_collapse.case.paths import DUMP_DIR, RESTART_DIR, CasePaths, restart_step
+from cfdem_collapse.case.render import render_case
+from cfdem_collapse.errors import DumpFormatError
+from cfdem_collapse.output.dumps import dump_files, read_file, read_frames
+from cfdem_collapse.run.runner import latest_restart
+from cfdem_collapse.scene.definition import Scene
+from tests.conftest import COLLAPSE, collapse
+from tests.run.test_runner import copy_case, packed, tiny_scene  # noqa: F401 (packed: the fixture)
+
+
+def long_scene() -> Scene:
+    """The tiny scene run 5x longer (2 s of release on one core): time for kills at random moments."""
+    return tiny_scene().replace(numerics={"end_time": 0.3, "n_frames": 30})
+
+
+def long_case(packed: Path, case: Path) -> Path:  # noqa: F811
+    """A long_scene case with the tiny case's packing (the same pour: only the release's length differs)."""
+    render_case(long_scene(), case)
+    (case / "DEM/post").mkdir(parents=True)
+    shutil.copy2(packed / "DEM/post/packing.restart", case / "DEM/post/packing.restart")
+    return case
+
+
+def final_steps(scene: Scene | None = None) -> list[int]:
+    """The frame steps of a finished release run of the scene (default: the tiny scene)."""
+    scene = scene or tiny_scene()
+    return list(range(0, scene.n_steps - scene.n_steps % scene.output_every + 1, scene.output_every))
+
+
+def complete_frames(case: Path) -> list[int]:
+    """Steps of the dump files that read as whole frames."""
+    steps: list[int] = []
+    for path in dump_files(case / DUMP_DIR) if (case / DUMP_DIR).is_dir() else []:
+        try:
+            steps += [frame.step for frame in read_file(path)]
+        except DumpFormatError:
+            pass
+    return steps
+
+
+def kill(process: subprocess.Popen) -> None:
+    """SIGKILL to `collapse run` and its solvers (each in a session of its own), as a time limit or a lost node
+    stops them all at once."""
+    children = Path(f"/proc/{process.pid}/task/{process.pid}/children").read_text().split()
+    for pid in [process.pid, *map(int, children)]:
+        try:
+            os.killpg(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    process.wait(timeout=60)
+
+
+def cut(path: Path, fraction: float) -> None:
+    """Keep the first `fraction` of a file's bytes, as a kill or a full disk leaves a file LIGGGHTS was writing."""
+    data = path.read_bytes()
+    path.write_bytes(data[: int(len(data) * fraction)])
+
+
+@pytest.fixture(scope="module")
+def finished(packed: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:  # noqa: F811
+    case = copy_case(packed, tmp_path_factory.mktemp("faults") / "finished")
+    result = collapse("run", str(case))
+    assert result.returncode == 0, result.stderr
+    return case
+
+
+@pytest.mark.parametrize("fraction", [0.0, 0.01, 0.5, 0.999])
+def test_analyze_reads_up_to_a_dump_cut_while_written(finished: Path, tmp_path: Path, fraction: float) -> None:
+    case = tmp_path / "cut"
+    shutil.copytree(finished, case)
+    last = dump_files(case / DUMP_DIR)[-1]
+    cut(last, fraction)
+    if fraction > 0:  # the library's reader stays strict unless told otherwise (an empty file has no frames)
+        with pytest.raises(DumpFormatError):
+            list(read_frames(case / DUMP_DIR))
+    result = collapse("analyze", str(case))
+    assert result.returncode == 0, result.stderr
+    assert f"note: skipped the incomplete dump {last.name}" in result.stdout
+    series = pd.read_csv(case / "post/series.csv")
+    assert len(series) == len(final_steps()) - 1  # every complete frame, and only those
+
+
+def test_resume_passes_over_a_restart_cut_while_written(packed: Path, tmp_path: Path) -> None:  # noqa: F811
+    """A kill while LIGGGHTS writes run.<S>.restart leaves it short; LIGGGHTS would read a file short by its
+    last atoms without a word. No thermo row reached S, so --resume starts from the restart before it."""
+    case = copy_case(packed, tmp_path / "killed")
+    process = subprocess.Popen([str(COLLAPSE), "run", str(case)], start_new_session=True, stderr=subprocess.PIPE)
+    deadline = time.time() + 300
+    while len(CasePaths(case).restarts()) < 2 and time.time() < deadline:
+        time.sleep(0.1)
+    kill(process)
+    complete = latest_restart(case)
+    assert complete is not None
+    interval = restart_step(CasePaths(case).restarts()[1]) - restart_step(CasePaths(case).restarts()[0])
+    torn = case / RESTART_DIR / f"run.{max(restart_step(p) for p in CasePaths(case).restarts()) + interval}.restart"
+    torn.write_bytes(complete.read_bytes()[:-100])  # the file LIGGGHTS was writing at the kill
+    assert latest_restart(case) == complete
+    resumed = collapse("run", str(case), "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    assert [frame.step for frame in read_frames(case / DUMP_DIR)] == final_steps()
+    manifest = json.loads((case / "manifest.json").read_text())
+    assert manifest["status"] == "finished"
+    assert f"restart_file post/restart/{complete.name}" in " ".join(manifest["commands"][-1]["argv"])
+
+
+def test_killed_at_random_moments_loses_no_complete_frame_and_resumes(packed: Path, tmp_path: Path) -> None:  # noqa: F811
+    """Up to six SIGKILLs at random moments of the release (the first after its first complete restart, so that
+    there is something to resume): after each, `collapse analyze` reads every complete frame, the frames before
+    the restart it resumed from are all still there (those after it are rewritten), and a complete restart is
+    found; the last resume finishes the run with every frame."""
+    case = long_case(packed, tmp_path / "killed")
+    rng = random.Random(20261217)
+    dt = long_scene().dt
+    kills = 0
+    for attempt in range(6):
+        start = latest_restart(case)
+        kept = {s for s in complete_frames(case) if start is not None and s < restart_step(start)}  # not rewritten
+        args = ["run", str(case), *(["--resume"] if attempt else [])]
+        process = subprocess.Popen([str(COLLAPSE), *args], start_new_session=True, stderr=subprocess.PIPE, text=True)
+        deadline = time.time() + 300
+        while latest_restart(case) is None and process.poll() is None and time.time() < deadline:
+            time.sleep(0.05)  # the first run: until there is something to resume
+        time.sleep(rng.uniform(0.0, 4.0))
+        if process.poll() is not None:  # it finished before the kill
+            break
+        kill(process)
+        kills += 1
+        frames = complete_frames(case)
+        assert kept <= set(frames), f"attempt {attempt}: complete frames lost"
+        result = collapse("analyze", str(case))
+        assert result.returncode == 0, result.stderr
+        series = pd.read_csv(case / "post/series.csv")
+        assert (series["t"] / dt).round().astype(int).tolist() == sorted(set(frames))
+        assert latest_restart(case) is not None
+    assert kills >= 3
+    if json.loads((case / "manifest.json").read_text())["status"] != "finished":
+        final = collapse("run", str(case), "--resume")
+        assert final.returncode == 0, final.stderr
+    assert [frame.step for frame in read_frames(case / DUMP_DIR)] == final_steps(long_scene())
+    assert json.loads((case / "manifest.json").read_text())["status"] == "finished"
