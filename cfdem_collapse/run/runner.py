@@ -23,7 +23,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from enum import StrEnum
@@ -360,6 +360,54 @@ def _wait(process: subprocess.Popen[str]) -> tuple[int, float]:
     return process.returncode, usage.ru_utime + usage.ru_stime
 
 
+#: Free space kept on the case's file system beyond the next outputs (logs, manifest, the analysis's files).
+MIN_FREE_BYTES = 1 << 20
+#: Seconds between two looks at the free space while a command runs.
+DISK_CHECK_INTERVAL = 0.5
+
+
+@dataclass
+class DiskGuard:
+    """Stops a run before the file system under its case fills. LIGGGHTS and OpenFOAM do not check their
+    writes: on a full disk they go on, leaving cut dumps, restarts and time directories behind. The next
+    outputs are taken to need three times the largest file of the run so far (a dump and a restart, or a
+    CFD time, each no larger than the last: the grains and cells do not grow) plus MIN_FREE_BYTES."""
+
+    case: Path
+    largest: int = 0
+    _next_check: float = 0.0
+
+    def _outputs(self) -> Iterator[Path]:
+        paths = CasePaths(self.case)
+        for folder in (paths.dumps, paths.restart_dir, paths.packing.parent):
+            if folder.is_dir():
+                yield from (p for p in folder.iterdir() if p.is_file())
+        for time_dir in _cfd_time_dirs(self.case)[-1:]:
+            yield from (p for p in time_dir.rglob("*") if p.is_file())
+
+    def shortfall(self) -> tuple[int, int] | None:
+        """(free, needed) bytes when the free space is short of the next outputs' need, else None (at most
+        every DISK_CHECK_INTERVAL s; None in between)."""
+        now = time.monotonic()
+        if now < self._next_check:
+            return None
+        self._next_check = now + DISK_CHECK_INTERVAL
+        for path in self._outputs():
+            with contextlib.suppress(FileNotFoundError):  # a file renamed or replaced meanwhile
+                self.largest = max(self.largest, path.stat().st_size)
+        needed = 3 * self.largest + MIN_FREE_BYTES
+        free = shutil.disk_usage(self.case).free
+        return (free, needed) if free < needed else None
+
+
+class DiskFull(Exception):
+    """A command stopped for want of disk space (DiskGuard): what it had used, and the space there was."""
+
+    def __init__(self, cpu_time: float, free: int, needed: int) -> None:
+        super().__init__()
+        self.cpu_time, self.free, self.needed = cpu_time, free, needed
+
+
 class CommandInterrupted(KeyboardInterrupt):
     """Ctrl-C during a command: the command was stopped; `cpu_time` is what it had used (its record keeps it)."""
 
@@ -385,8 +433,11 @@ def _stop(process: subprocess.Popen[str], grace: float = 20.0) -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def _execute(command: Command, log: Path, on_progress: ProgressHook) -> tuple[int, float, dict[str, str]]:
-    """Run one command, teeing its output to `log`; returns (exit status, CPU seconds, solver versions)."""
+def _execute(
+    command: Command, log: Path, on_progress: ProgressHook, guard: DiskGuard | None = None
+) -> tuple[int, float, dict[str, str]]:
+    """Run one command, teeing its output to `log`; returns (exit status, CPU seconds, solver versions).
+    With `guard`, the command is stopped (DiskFull) when the disk is about to fill."""
     versions: dict[str, str] = {}
     # line-buffered: a killed run leaves every line it had read in the log (latest_restart trusts them)
     with open(log, "w", encoding="utf-8", buffering=1) as sink:
@@ -410,6 +461,8 @@ def _execute(command: Command, log: Path, on_progress: ProgressHook) -> tuple[in
                         versions[solver] = match.group(1)
                 if command.progress and (t := command.progress(line)) is not None:
                     on_progress(t, command.end_time)
+                if guard is not None and (short := guard.shortfall()) is not None:
+                    raise DiskFull(_stop(process), *short)
             return (*_wait(process), versions)
         except KeyboardInterrupt:
             raise CommandInterrupted(_stop(process)) from None
@@ -520,7 +573,19 @@ def _run_commands(
         start = time.perf_counter()
         try:
             with _progress_bar(console, command.name) as hook:
-                status, cpu_time, solver_versions = _execute(command, log, hook)
+                status, cpu_time, solver_versions = _execute(command, log, hook, DiskGuard(case))
+        except DiskFull as full:
+            record.update(wall_time=time.perf_counter() - start, cpu_time=full.cpu_time, exit_status="disk full")
+            manifest.data["status"] = "interrupted"
+            with contextlib.suppress(OSError):  # no room even for the manifest: the old one stays, whole
+                manifest.save()
+            raise RunError(
+                f"stopped {command.name}: {case.resolve()} has {full.free / 1e6:.1f} MB free, less than the "
+                f"{full.needed / 1e6:.1f} MB its next outputs need; outputs kept: free space, then "
+                f"`collapse run {case} --resume`",
+                path=case,
+                log=log,
+            ) from None
         except KeyboardInterrupt as interrupt:  # in the command, or while it was being started (no CPU of it then)
             cpu_time = interrupt.cpu_time if isinstance(interrupt, CommandInterrupted) else 0.0
             record.update(wall_time=time.perf_counter() - start, cpu_time=cpu_time, exit_status="interrupted")

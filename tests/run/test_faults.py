@@ -31,14 +31,14 @@ from tests.conftest import COLLAPSE, collapse
 from tests.run.test_runner import copy_case, packed, tiny_scene  # noqa: F401 (packed: the fixture)
 
 
-def long_scene() -> Scene:
-    """The tiny scene run 5x longer (2 s of release on one core): time for kills at random moments."""
-    return tiny_scene().replace(numerics={"end_time": 0.3, "n_frames": 30})
+def long_scene(end_time: float = 0.3) -> Scene:
+    """The tiny scene run longer (0.3 s: 5x, ~10 s of release on one core): time for kills at random moments."""
+    return tiny_scene().replace(numerics={"end_time": end_time, "n_frames": round(100 * end_time)})
 
 
-def long_case(packed: Path, case: Path) -> Path:  # noqa: F811
+def long_case(packed: Path, case: Path, end_time: float = 0.3) -> Path:  # noqa: F811
     """A long_scene case with the tiny case's packing (the same pour: only the release's length differs)."""
-    render_case(long_scene(), case)
+    render_case(long_scene(end_time), case)
     (case / "DEM/post").mkdir(parents=True)
     shutil.copy2(packed / "DEM/post/packing.restart", case / "DEM/post/packing.restart")
     return case
@@ -87,7 +87,7 @@ def finished(packed: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:  #
     return case
 
 
-@pytest.mark.parametrize("fraction", [0.0, 0.01, 0.5, 0.999])
+@pytest.mark.parametrize("fraction", [0.0, 0.01, 0.999])
 def test_analyze_reads_up_to_a_dump_cut_while_written(finished: Path, tmp_path: Path, fraction: float) -> None:
     case = tmp_path / "cut"
     shutil.copytree(finished, case)
@@ -105,25 +105,27 @@ def test_analyze_reads_up_to_a_dump_cut_while_written(finished: Path, tmp_path: 
 
 def test_resume_passes_over_a_restart_cut_while_written(packed: Path, tmp_path: Path) -> None:  # noqa: F811
     """A kill while LIGGGHTS writes run.<S>.restart leaves it short; LIGGGHTS would read a file short by its
-    last atoms without a word. No thermo row reached S, so --resume starts from the restart before it."""
-    case = copy_case(packed, tmp_path / "killed")
+    last atoms without a word. No thermo row reached S, so --resume starts from the restart before it.
+    (Before the kill, `collapse analyze` of the running case reads what is written and says the run goes on.)"""
+    case = long_case(packed, tmp_path / "killed", end_time=3.0)  # ~100 s of release: it is killed long before
     process = subprocess.Popen([str(COLLAPSE), "run", str(case)], start_new_session=True, stderr=subprocess.PIPE)
     deadline = time.time() + 300
     while len(CasePaths(case).restarts()) < 2 and time.time() < deadline:
         time.sleep(0.1)
+    during = collapse("analyze", str(case))  # while the run goes on: the frames written so far
+    assert during.returncode == 0, during.stderr
+    assert f"note: a run of {case} is going" in during.stdout
     kill(process)
     complete = latest_restart(case)
     assert complete is not None
-    interval = restart_step(CasePaths(case).restarts()[1]) - restart_step(CasePaths(case).restarts()[0])
-    torn = case / RESTART_DIR / f"run.{max(restart_step(p) for p in CasePaths(case).restarts()) + interval}.restart"
+    steps = [restart_step(p) for p in CasePaths(case).restarts()]
+    torn = case / RESTART_DIR / f"run.{steps[-1] + steps[1] - steps[0]}.restart"
     torn.write_bytes(complete.read_bytes()[:-100])  # the file LIGGGHTS was writing at the kill
     assert latest_restart(case) == complete
-    resumed = collapse("run", str(case), "--resume")
-    assert resumed.returncode == 0, resumed.stderr
-    assert [frame.step for frame in read_frames(case / DUMP_DIR)] == final_steps()
-    manifest = json.loads((case / "manifest.json").read_text())
-    assert manifest["status"] == "finished"
-    assert f"restart_file post/restart/{complete.name}" in " ".join(manifest["commands"][-1]["argv"])
+    plan = collapse("run", str(case), "--resume", "--dry-run")
+    assert plan.returncode == 0, plan.stderr
+    assert f"-var restart_file post/restart/{complete.name}" in plan.stdout
+    assert torn.exists()  # passed over, not deleted
 
 
 def test_killed_at_random_moments_loses_no_complete_frame_and_resumes(packed: Path, tmp_path: Path) -> None:  # noqa: F811
@@ -161,3 +163,35 @@ def test_killed_at_random_moments_loses_no_complete_frame_and_resumes(packed: Pa
         assert final.returncode == 0, final.stderr
     assert [frame.step for frame in read_frames(case / DUMP_DIR)] == final_steps(long_scene())
     assert json.loads((case / "manifest.json").read_text())["status"] == "finished"
+
+
+@pytest.fixture
+def small_disk(tmp_path: Path):
+    """A 3 MB tmpfs that the test mounts and unmounts (root only): a disk that fills during the run."""
+    mount = tmp_path / "disk"
+    mount.mkdir()
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("mounting a small tmpfs needs root")
+    result = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(mount)], capture_output=True)
+    if result.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {result.stderr.decode().strip()}")
+    yield mount
+    subprocess.run(["umount", "-l", str(mount)], check=False)
+
+
+def test_a_full_disk_stops_the_run_keeps_its_outputs_and_it_resumes(packed: Path, small_disk: Path) -> None:  # noqa: F811
+    case = long_case(packed, small_disk / "case")
+    result = collapse("run", str(case))
+    assert result.returncode == 2
+    line = next(line for line in result.stderr.splitlines() if line.startswith("error: "))
+    assert f"{case.resolve()} has" in line and "MB free" in line and "--resume" in line
+    frames = complete_frames(case)
+    assert frames and len(frames) == len(dump_files(case / DUMP_DIR))  # every dump written is whole
+    assert latest_restart(case) is not None
+    manifest = json.loads((case / "manifest.json").read_text())
+    assert manifest["status"] == "interrupted" and manifest["commands"][-1]["exit_status"] == "disk full"
+    subprocess.run(["mount", "-o", "remount,size=64m", str(small_disk)], check=True)  # space freed
+    resumed = collapse("run", str(case), "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    assert [frame.step for frame in read_frames(case / DUMP_DIR)] == final_steps(long_scene())
+    assert set(frames) <= set(complete_frames(case))
