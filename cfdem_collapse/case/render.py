@@ -223,15 +223,16 @@ def render_case(scene: Scene, case: Path) -> PhysicsPlan:
 
     Raises OutputExistsError if `case` is a file or inside one, CaseExistsError if it holds another
     scene, CfdCaseError if the scene cannot become a cfdemSolverPiso case; either way nothing is
-    written. A case rendered from the same scene by an earlier version of the toolkit (its scene.toml
-    lacks a field added since, whose default keeps the old behaviour) is left as it was rendered, so
-    that it resumes as it started.
+    written. A case already rendered from the same scene (by this version, or by an earlier one whose
+    templates differ, or whose scene.toml lacks a field added since, at a default that keeps the old
+    behaviour) keeps its files as they were rendered, so that it resumes as it started; only files it
+    lacks (a render that was stopped) are written.
     """
     existing = paths.CasePaths(case).scene
-    if existing.exists() and existing.read_text() != scene.to_toml():
-        if not _same_scene(existing, scene):
-            raise CaseExistsError(f"{case} holds a different scene ({existing}); choose another --out", path=existing)
-        return select_physics(scene)
     files = case_files(scene, case)
+    if existing.exists():
+        if existing.read_text() != scene.to_toml() and not _same_scene(existing, scene):
+            raise CaseExistsError(f"{case} holds a different scene ({existing}); choose another --out", path=existing)
+        files = {target: text for target, text in files.items() if not target.exists()}
     make_scripts_executable(write_files(files), case)
     return select_physics(scene)

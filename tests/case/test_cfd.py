@@ -568,3 +568,18 @@ def test_allrun_meshes_then_refuses_to_rerun(tmp_path: Path, n_procs: int) -> No
     assert (tmp_path / "DEM/post/packing.restart").read_text() == "stands for a finished packing run\n"
     assert (tmp_path / "DEM/post/restart").is_dir()  # writeLiggghts' path must exist
     assert not (tmp_path / "CFD/processor0").exists()  # refused before decomposing
+
+
+def test_a_case_rendered_by_other_templates_keeps_its_files(tmp_path: Path) -> None:
+    """A study run again after an upgrade re-renders its members: a case of the same scene keeps the files it
+    was rendered with (it resumes as it started) and gets only the ones it lacks."""
+    scene = presets.preset("inertial", "M", RESOLUTION)
+    case = tmp_path / "case"
+    render_case(scene, case)
+    init = case / "DEM/in.liggghts_init"
+    older = init.read_text().replace("write_restart", "# an older template\nwrite_restart", 1)
+    init.write_text(older)
+    (case / "CFD/system/fvSchemes").unlink()
+    render_case(scene, case)
+    assert init.read_text() == older
+    assert (case / "CFD/system/fvSchemes").is_file()
