@@ -570,6 +570,7 @@ def _run_commands(
             "started": datetime.now(UTC).isoformat(),
         }
         manifest.data["commands"].append(record)
+        manifest.save()  # before the command starts: a run killed outright still counts it (its log is not reused)
         start = time.perf_counter()
         try:
             with _progress_bar(console, command.name) as hook:

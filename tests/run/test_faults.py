@@ -141,15 +141,21 @@ def test_killed_at_random_moments_loses_no_complete_frame_and_resumes(packed: Pa
         start = latest_restart(case)
         kept = {s for s in complete_frames(case) if start is not None and s < restart_step(start)}  # not rewritten
         args = ["run", str(case), *(["--resume"] if attempt else [])]
+        logs = {log: log.read_bytes() for log in (case / "logs").glob("release*.log")}
         process = subprocess.Popen([str(COLLAPSE), *args], start_new_session=True, stderr=subprocess.PIPE, text=True)
         deadline = time.time() + 300
-        while latest_restart(case) is None and process.poll() is None and time.time() < deadline:
-            time.sleep(0.05)  # the first run: until there is something to resume
-        time.sleep(rng.uniform(0.0, 4.0))
+        while (
+            process.poll() is None
+            and time.time() < deadline
+            and (latest_restart(case) is None or len(list((case / "logs").glob("release*.log"))) == len(logs))
+        ):
+            time.sleep(0.05)  # until LIGGGHTS runs (the first time: until there is something to resume)
+        time.sleep(rng.uniform(0.0, 3.0))
         if process.poll() is not None:  # it finished before the kill
             break
         kill(process)
         kills += 1
+        assert all(log.read_bytes() == text for log, text in logs.items()), "a run's log was written over"
         frames = complete_frames(case)
         assert kept <= set(frames), f"attempt {attempt}: complete frames lost"
         result = collapse("analyze", str(case))
