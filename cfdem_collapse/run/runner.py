@@ -382,8 +382,9 @@ class DiskGuard:
         for folder in (paths.dumps, paths.restart_dir, paths.packing.parent):
             if folder.is_dir():
                 yield from (p for p in folder.iterdir() if p.is_file())
-        for time_dir in _cfd_time_dirs(self.case)[-1:]:
-            yield from (p for p in time_dir.rglob("*") if p.is_file())
+        times = [d for d in _cfd_time_dirs(self.case) if d.name[0].isdigit()]
+        if times:  # a CFD write: the newest time directory (decomposed cases write in processor*/ instead)
+            yield from (p for p in max(times, key=lambda d: float(d.name)).rglob("*") if p.is_file())
 
     def shortfall(self) -> tuple[int, int] | None:
         """(free, needed) bytes when the free space is short of the next outputs' need, else None (at most
