@@ -25,9 +25,10 @@ def analyze_case(
     are J19's: Figs. 7-8 and the flow-depth profiles (figures.draw), the
     snapshots of Fig. 3, the deposit of Fig. 5 and the phase diagram of Fig. 1
     with this case marked (the last three, ~5 s of rendering, only with
-    `pictures`); they are redrawn by every analysis. With `notify`, a last dump
-    that a killed (or still running) run left incomplete is skipped and `notify`
-    told which and why (once); without it, it is a DumpFormatError.
+    `pictures`); they are redrawn by every analysis. With `notify`, a dump or CFD
+    time that a killed (or still running) run left incomplete is skipped and
+    `notify` told which and why (once each); without it, it is an error
+    (DumpFormatError, FluidOutputError).
     """
     case_paths = CasePaths(case)
     if not case_paths.scene.exists():
