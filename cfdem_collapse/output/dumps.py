@@ -89,7 +89,7 @@ def read_file(path: Path) -> Iterator[Frame]:
             except (ValueError, IndexError):
                 raise DumpFormatError(f"{path}: malformed frame header at byte {start}: {lines[:9]}") from None
             columns = tuple(lines[8].split()[2:])
-            if end == -1 and n_atoms and not data[len(data) - 1 :] == b"\n":
+            if end == -1 and n_atoms and data[-1:] != b"\n":
                 raise DumpFormatError(f"{path}, step {step}: ends inside a line (cut while it was written)")
             block = memoryview(data)[body : end if end != -1 else len(data)]
             values = _parse_block(block, len(columns)) if n_atoms else np.empty((0, len(columns)))

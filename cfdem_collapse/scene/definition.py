@@ -250,7 +250,7 @@ class Scene:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Scene:
-        sections = {"column": Column, "domain": Domain, "particles": Particles, "numerics": Numerics}
+        sections = {key: kind for key, kind in SECTIONS.items() if key != "fluid"}  # an absent fluid: dry
         known = {"name", "fluid", *sections}
         unknown = set(data) - known
         if unknown:
@@ -372,7 +372,7 @@ def _require(condition: bool, field_name: str, value: object, limit: str) -> Non
 def validate(scene: Scene) -> None:
     """Raise SceneError for the first invalid field of a scene (wrong type, then out of range)."""
     c, d, p, n = scene.column, scene.domain, scene.particles, scene.numerics
-    for section in ("column", "domain", "particles", "fluid", "numerics"):
+    for section in SECTIONS:
         obj = getattr(scene, section)
         if obj is not None:
             _check_types(type(obj), section, dataclasses.asdict(obj))

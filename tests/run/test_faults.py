@@ -22,7 +22,6 @@ import pandas as pd
 import pytest
 
 from cfdem_collapse.case.paths import DUMP_DIR, RESTART_DIR, CasePaths, restart_step
-from cfdem_collapse.case.render import render_case
 from cfdem_collapse.errors import DumpFormatError
 from cfdem_collapse.output.dumps import dump_files, read_file, read_frames
 from cfdem_collapse.run.runner import latest_restart
@@ -37,11 +36,8 @@ def long_scene(end_time: float = 0.3) -> Scene:
 
 
 def long_case(packed: Path, case: Path, end_time: float = 0.3) -> Path:  # noqa: F811
-    """A long_scene case with the tiny case's packing (the same pour: only the release's length differs)."""
-    render_case(long_scene(end_time), case)
-    (case / "DEM/post").mkdir(parents=True)
-    shutil.copy2(packed / "DEM/post/packing.restart", case / "DEM/post/packing.restart")
-    return case
+    """A long_scene case with the tiny case's packing (only the release's length differs)."""
+    return copy_case(packed, case, long_scene(end_time))
 
 
 def final_steps(scene: Scene | None = None) -> list[int]:

@@ -18,6 +18,7 @@ from cfdem_collapse.case.render import dem_plan, render_case
 from cfdem_collapse.cli import app
 from cfdem_collapse.output.dumps import read_frames
 from cfdem_collapse.scene import presets
+from cfdem_collapse.scene.definition import Scene
 from tests.conftest import COLLAPSE, collapse, interruptible
 
 
@@ -38,9 +39,10 @@ def packed(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return case
 
 
-def copy_case(src: Path, dst: Path) -> Path:
-    """The case with its scene, scripts and packing only (a fresh, not yet released case)."""
-    render_case(tiny_scene(), dst)
+def copy_case(src: Path, dst: Path, scene: Scene | None = None) -> Path:
+    """A fresh, not yet released case of `scene` (default: the tiny scene) with src's packing: the same pour,
+    as long as the scene differs from src's in its release only."""
+    render_case(scene or tiny_scene(), dst)
     (dst / "DEM/post").mkdir(parents=True)
     (dst / "DEM/post/packing.restart").write_bytes((src / "DEM/post/packing.restart").read_bytes())
     return dst
