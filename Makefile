@@ -33,7 +33,13 @@ $(VENV)/.installed: pyproject.toml
 	$(VENV)/bin/pip install -q -e '.[dev]'
 	@touch $@
 
-setup: .stamp-apt $(VENV)/.installed
+# The built-in coupler's numba kernels, compiled into numba's cache (a coupled run then loads them in
+# under a second instead of compiling them for about a minute); again whenever the coupler changes.
+$(VENV)/.compiled: $(VENV)/.installed $(wildcard cfdem_collapse/coupler/*.py cfdem_collapse/coupler/fluid/*.py)
+	$(VENV)/bin/python -m cfdem_collapse.coupler.precompile
+	@touch $@
+
+setup: .stamp-apt $(VENV)/.installed $(VENV)/.compiled
 
 # CFDEMcoupling-PUBLIC's coupling library and cfdemSolverPiso, built from shared/third_party's tarball
 # (or from the tree named by CFDEM_SRC) and the project's port patch into $(CFDEM_PREFIX): bin/cfdemSolverPiso, env.sh.

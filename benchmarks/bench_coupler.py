@@ -2,7 +2,8 @@
 
 For each resolution h_i / d_p of the IM preset, one packing is built, then the same grains are
 released for the same number of DEM steps:
-  - coupled: `collapse run --engine builtin` (fluid + exchange + hosted LIGGGHTS), one rank;
+  - coupled: `collapse run --engine builtin` (fluid + exchange + hosted LIGGGHTS), one rank, in the
+    sequential order (CFDEM_COLLAPSE_OVERLAP=off) and with the fluid beside the DEM (the default);
   - DEM only: the same scene without its fluid, `collapse run` (Debian's liggghts binary).
 Loop times are read from the logs (the coupler's closing 'coupling split' line; LIGGGHTS' 'Loop
 time'), so start-up costs are excluded from both. The coupler's line splits each coupling step into
@@ -41,14 +42,14 @@ import numpy as np
 
 from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.case.render import render_case
-from cfdem_collapse.coupler.engine import FLUID_PLACEMENT_ENV, SPLIT_PREFIX
+from cfdem_collapse.coupler.engine import FLUID_PLACEMENT_ENV, OVERLAP_ENV, SPLIT_PREFIX
 from cfdem_collapse.scene import presets
 
 COLLAPSE = str(Path(sys.executable).with_name("collapse"))
 SETTLE_STEPS = 60000  # the pour's settling stage, shortened (DEM steps)
 RELAX_STEPS = 5000
 LARGE, LARGE_STEPS = 30, 100  # resolutions >= LARGE run at most LARGE_STEPS CFD steps
-PARTS = ("dem", "exchange", "reduce", "fluid_fields", "fluid", "output", "overhead")
+PARTS = ("dem", "exchange", "reduce", "fluid_fields", "fluid", "wait", "output", "overhead")
 #: Not a part of the wall time: the loop's CPU time (the largest over the ranks).
 CPU = "cpu"
 
@@ -71,8 +72,8 @@ def split_of(case: Path, cfd_steps: int) -> dict[str, float]:
     line = next((x for x in log.splitlines() if x.startswith(SPLIT_PREFIX)), None)
     if line is None:
         return {"total": 1e3 * float(re.findall(r"wall (\S+) s", log)[-1]) / cfd_steps}
-    parts = {k: float(v) for k, v in re.findall(r"(\w+)=([-0-9.eE+]+)", line) if k in (*PARTS, CPU)}
-    parts["total"] = sum(v for k, v in parts.items() if k not in ("reduce", CPU))
+    parts = {k: float(v) for k, v in re.findall(r"(\w+)=([-0-9.eE+]+)", line) if k in (*PARTS, CPU, "total")}
+    parts.setdefault("total", sum(v for k, v in parts.items() if k not in ("reduce", CPU)))  # an older coupler
     return parts
 
 
@@ -107,6 +108,8 @@ def cases(resolution: int, cfd_steps: int, root: Path) -> tuple[Path, Path, int,
 def measure(resolution: int, cfd_steps: int, root: Path, parallel: bool) -> dict:
     coupled, dry, grains, cells = cases(resolution, cfd_steps, root)
     row: dict = {"resolution": resolution, "grains": grains, "cells": cells, "steps": cfd_steps}
+    collapse_run(coupled, "--engine", "builtin", env={OVERLAP_ENV: "off"})
+    row["sequential"] = split_of(coupled, cfd_steps)
     collapse_run(coupled, "--engine", "builtin")
     collapse_run(dry)
     row["split"], row["dem_only"] = split_of(coupled, cfd_steps), dem_ms(dry, cfd_steps)
@@ -134,17 +137,19 @@ def main() -> None:
         ]
     print(f"{os.cpu_count()} cores; load average {load_before[0]:.1f} before, {os.getloadavg()[0]:.1f} after")
     print(f"{cfd_steps} CFD steps per run (h_i >= {LARGE} d_p: {min(cfd_steps, LARGE_STEPS)}), 10 DEM steps each")
-    print("one rank, ms per coupling step:")
+    print("one rank, ms per coupling step (sequential: the fluid step, then the DEM; overlap: side by side):")
     head = " ".join(f"{p:>9}" for p in PARTS)
-    print(f"{'h_i/d_p':>7} {'grains':>6} {'cells':>6} {'DEM-only':>9} {'coupled':>9} {'ratio':>6} | {head}")
+    columns = f"{'h_i/d_p':>7} {'grains':>6} {'cells':>6} {'DEM-only':>9} {'order':>10} {'coupled':>9} {'ratio':>6}"
+    print(f"{columns} | {head}")
     for r in rows:
-        s = r["split"]
-        parts = " ".join(f"{s.get(p, 0.0):9.3f}" for p in PARTS)
-        ratio = s["total"] / r["dem_only"]
-        print(
-            f"{r['resolution']:7d} {r['grains']:6d} {r['cells']:6d} {r['dem_only']:9.3f} {s['total']:9.3f} "
-            f"{ratio:6.2f} | {parts}"
-        )
+        for order, s in (("sequential", r["sequential"]), ("overlap", r["split"])):
+            parts = " ".join(f"{s.get(p, 0.0):9.3f}" for p in PARTS)
+            ratio = s["total"] / r["dem_only"]
+            print(
+                f"{r['resolution']:7d} {r['grains']:6d} {r['cells']:6d} {r['dem_only']:9.3f} {order:>10} "
+                f"{s['total']:9.3f} {ratio:6.2f} | {parts}"
+            )
+        print(f"{'':7} overlap / sequential: wall {r['split']['total'] / r['sequential']['total']:.2f}x")
     if len(rows) > 1:  # the exponent needs two resolutions at least
         grains = np.array([r["grains"] for r in rows], float)
         slope = np.polyfit(np.log(grains), np.log([r["split"]["total"] for r in rows]), 1)[0]
@@ -152,12 +157,15 @@ def main() -> None:
     big = rows[-1]
     if not parallel:
         return
-    print(f"h_i = {big['resolution']} d_p on 2 MPI ranks, ms per coupling step (speed-up against one rank):")
+    print(
+        f"h_i = {big['resolution']} d_p on 2 MPI ranks, ms per coupling step (speed-up against one rank in "
+        "the sequential order; on CPU time against one rank with the overlap):"
+    )
     for placement in ("replicated", "root"):
         s = big[f"np2_{placement}"]
         parts = " ".join(f"{p}={s.get(p, 0.0):.3f}" for p in PARTS)
         print(
-            f"  coupled, fluid {placement:10s}: {s['total']:9.3f} ({big['split']['total'] / s['total']:.2f}x; "
+            f"  coupled, fluid {placement:10s}: {s['total']:9.3f} ({big['sequential']['total'] / s['total']:.2f}x; "
             f"on CPU time {big['split'][CPU] / s[CPU]:.2f}x) | {parts}"
         )
     print(f"  DEM only                 : {big['dem_only_np2']:9.3f} ({big['dem_only'] / big['dem_only_np2']:.2f}x)")

@@ -20,6 +20,12 @@ before the PISO loop):
    ``off``; the log's ``continuity`` is the residual as solved, next to the mean |d(alpha_f)/dt|;
 4. LIGGGHTS runs couplingInterval steps (``run N pre no``, its own dumps and restarts).
 
+Steps 3 and 4 read only what step 2 wrote and write disjoint data (the fluid its own fields, LIGGGHTS
+its atoms), so by default the fluid step, and the u, grad p, div tau of t_k+1 that the next exchange
+reads, run on a thread of their own while LIGGGHTS runs (``CFDEM_COLLAPSE_OVERLAP=off``: one after
+the other): a coupling step then costs exchange + max(DEM, fluid) on two cores, with the sequential
+order's results bit for bit. LIGGGHTS, called through ctypes, releases the GIL while it runs.
+
 On MPI ranks (``mpirun -np N python -m mpi4py -m cfdem_collapse.coupler CASE``) LIGGGHTS runs its own
 domain decomposition on the N ranks (``lammps_open`` with the world communicator); the DEM script's
 processor grid is replaced by a split of the periodic width z, ``1 1 N`` (the fluid is not decomposed
@@ -31,8 +37,11 @@ solves the same fluid instead). Rank 0 writes the fluid fields and prints the pr
 
 At every write interval the fluid fields go to CFD/<t>/ in OpenFOAM format
 (U, p, voidfraction, Us, Ksl) and LIGGGHTS writes the checkpoint
-DEM/post/restart/liggghts.restartCFDEM, as cfdemSolverPiso does, so the
-output reads like a CFDEM run and `--resume` restarts from the last write.
+DEM/post/restart/liggghts.restartCFDEM_<t>, as cfdemSolverPiso does with
+writeLiggghts' ``overwrite off``, each written under a ``.part`` name and renamed
+once whole (`case.checkpoints`), so the output reads like a CFDEM run and
+`--resume` restarts from the newest write time that has both, whenever the run
+was killed. The newest two checkpoints are kept.
 """
 
 from __future__ import annotations
@@ -40,23 +49,24 @@ from __future__ import annotations
 import os
 import sys
 import time
-from dataclasses import dataclass, fields
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from foamlib import FoamFile
 
-from cfdem_collapse.case import paths
+from cfdem_collapse.case import checkpoints, paths
 from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.coupler.dem_library import Liggghts
 from cfdem_collapse.coupler.exchange import Exchange
 from cfdem_collapse.coupler.fluid import Boundaries, FluidSolver, StepReport
 from cfdem_collapse.coupler.fluid.controls import from_fv_solution
 from cfdem_collapse.coupler.models import BoxMesh
+from cfdem_collapse.coupler.precompile import compile_kernels
 from cfdem_collapse.scene.definition import Scene
 
-CHECKPOINT = paths.from_cfd(paths.CFDEM_CHECKPOINT)
 #: Where the fluid is solved on several ranks (default first): "root" (rank 0, which broadcasts u,
 #: grad p, div tau; the other ranks wait, yielding their core) or "replicated" (every rank, the same
 #: fluid from the same summed cell arrays, no broadcast). Measured by benchmarks/bench_coupler.py at
@@ -64,6 +74,10 @@ CHECKPOINT = paths.from_cfd(paths.CFDEM_CHECKPOINT)
 #: 2-core machine (479 and 508 ms when other jobs shared the cores).
 FLUID_PLACEMENT_ENV = "CFDEM_COLLAPSE_FLUID"
 FLUID_PLACEMENTS = ("root", "replicated")
+#: Whether the fluid step runs beside LIGGGHTS' next couplingInterval (default first): "on" or "off"
+#: (after the exchange, then the DEM: cfdemSolverPiso's sequential order). Same results either way.
+OVERLAP_ENV = "CFDEM_COLLAPSE_OVERLAP"
+OVERLAP_MODES = ("on", "off")
 #: The line the coupler prints at the end: wall time per coupling step of each part (benchmarks read it).
 SPLIT_PREFIX = "coupling split"
 
@@ -77,22 +91,35 @@ class StepTimes:
     reduce: float = 0.0  #: the MPI sums of the exchange (part of `exchange`)
     fluid_fields: float = 0.0  #: u, grad p, div tau at the cells for the exchange (incl. broadcast)
     fluid: float = 0.0  #: FluidSolver.step (momentum, pressure, correctors)
+    #: the wait for the fluid after the DEM run, when the two overlap (fluid and fluid_fields then
+    #: ran on their own thread, beside `dem`)
+    wait: float = 0.0
     output: float = 0.0  #: OpenFOAM fields and LIGGGHTS checkpoints
-    total: float = 0.0  #: the whole loop; total - the parts above = Python overhead
+    total: float = 0.0  #: the whole loop; total - the parts on the loop's thread = Python overhead
     #: CPU time of the loop (process time; on several ranks the largest): what the loop costs on
     #: cores of its own, where wall time also counts the waits for a core shared with other work
     cpu: float = 0.0
     steps: int = 0
+    overlap: bool = False  #: the fluid ran on its own thread
 
     def split(self) -> str:
-        """One line: milliseconds per coupling step of each part, and the overhead."""
+        """One line: milliseconds per coupling step of each part, the overhead, the total and the CPU time."""
         n = max(self.steps, 1)
-        parts = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("total", "cpu", "steps")}
-        overhead = self.total - sum(v for k, v in parts.items() if k != "reduce")
+        parts = {
+            "dem": self.dem,
+            "exchange": self.exchange,
+            "reduce": self.reduce,
+            "fluid_fields": self.fluid_fields,
+            "fluid": self.fluid,
+            "wait": self.wait,
+            "output": self.output,
+        }
+        beside = ("reduce", "fluid_fields", "fluid") if self.overlap else ("reduce", "wait")
+        overhead = self.total - sum(v for k, v in parts.items() if k not in beside)
         text = " ".join(f"{k}={1e3 * v / n:.4g}" for k, v in parts.items())
         return (
             f"{SPLIT_PREFIX} (ms per step, {self.steps} steps): {text} overhead={1e3 * overhead / n:.4g} "
-            f"cpu={1e3 * self.cpu / n:.4g}"
+            f"total={1e3 * self.total / n:.4g} cpu={1e3 * self.cpu / n:.4g} overlap={'on' if self.overlap else 'off'}"
         )
 
 
@@ -127,7 +154,9 @@ class Coupler:
     continuity equation's d(alpha_f)/dt, couplingProperties' useDDTvoidfraction: ``a`` (div j_s,
     given to the fluid step here), else whatever the FluidSolver was built with (``b``: its
     ``ddt_alpha``; ``off``). ``model_type``: couplingProperties' modelType, that of the FluidSolver.
-    ``buoyancy``: Archimedes' force on the grains (the Archimedes force model).
+    ``buoyancy``: Archimedes' force on the grains (the Archimedes force model). ``overlap``: the
+    fluid step (and the fields of t_k+1 the next exchange reads) runs on a thread of its own while
+    LIGGGHTS runs the interval (the module docstring); `close` (or ``with``) ends that thread.
     """
 
     def __init__(
@@ -142,6 +171,8 @@ class Coupler:
         ddt_voidfraction: str = "off",
         model_type: str = "A",
         buoyancy: bool = True,
+        *,
+        overlap: bool = False,
     ) -> None:
         if fluid is not None and fluid.model_type != model_type:
             raise ValueError(f"model_type={model_type!r}: the fluid solver runs model {fluid.model_type}")
@@ -157,37 +188,73 @@ class Coupler:
         self.exchange = Exchange(mesh, rho_f, nu, alpha_min, self.comm, model_type, buoyancy)
         self.fields = np.zeros((3, mesh.n_cells, 3))  # u, grad p, div tau of t_k at the cells
         self.last_report: StepReport | None = None
-        self.times = StepTimes()
+        self.times = StepTimes(overlap=overlap)
         self._steps = 0
+        self._fields_current = False  # `fields` hold the current fluid's (set after each fluid step)
+        self._thread = ThreadPoolExecutor(1, thread_name_prefix="fluid") if overlap and fluid is not None else None
 
-    def _fluid_fields(self) -> None:
-        """u, grad p, div tau of the current fluid into `fields` (rank 0 broadcasts them if it alone solves);
-        under model B only u (grad p and div tau stay 0: no force of the grains reads them)."""
+    def close(self) -> None:
+        """End the fluid's thread (if any)."""
+        if self._thread is not None:
+            self._thread.shutdown()
+
+    def __enter__(self) -> Coupler:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _update_fluid_fields(self) -> None:
+        """u, grad p, div tau of the current fluid into `fields`; under model B only u (grad p and div tau
+        stay 0: no force of the grains reads them)."""
         start = time.perf_counter()
         if self.fluid is not None:
             self.fields[0] = flat(self.fluid.u)
             if self.stress_forces:
                 self.fields[1] = flat(self.fluid.grad_p())
                 self.fields[2] = flat(self.fluid.div_tau())
-        if self.broadcast and self.comm is not None:
-            self.comm.Bcast(self.fields, root=0)
+        self._fields_current = True
         self.times.fluid_fields += time.perf_counter() - start
 
+    def _share_fluid_fields(self) -> None:
+        """Rank 0 broadcasts `fields` when it alone solves the fluid."""
+        if self.broadcast and self.comm is not None:
+            start = time.perf_counter()
+            self.comm.Bcast(self.fields, root=0)
+            self.times.fluid_fields += time.perf_counter() - start
+
     def advance(self, dem: Liggghts, n_dem_steps: int) -> CouplingState:
-        """One coupling step: exchange at t_k, fluid t_k -> t_k+1, then n_dem_steps of DEM with the forces."""
+        """One coupling step: exchange at t_k, fluid t_k -> t_k+1 (beside the DEM with ``overlap``), then
+        n_dem_steps of DEM with the forces."""
         times = self.times
-        self._fluid_fields()
+        if not self._fields_current:
+            self._update_fluid_fields()
+        self._share_fluid_fields()
         start = time.perf_counter()
         reduced = self.exchange.reduce_time
         self.exchange.compute(dem.views(), self.fields[0], self.fields[1], self.fields[2])
         times.reduce += self.exchange.reduce_time - reduced
         times.exchange += time.perf_counter() - start
-        self.fluid_step()
+        self._fields_current = False
+        pending: Future[None] | None = None
+        if self._thread is not None:
+            pending = self._thread.submit(self._fluid_work)
+        else:
+            self._fluid_work()
         start = time.perf_counter()
         dem.run(n_dem_steps)
         times.dem += time.perf_counter() - start
+        if pending is not None:
+            start = time.perf_counter()
+            pending.result()  # the fluid's exceptions surface here
+            times.wait += time.perf_counter() - start
         times.steps += 1
         return CouplingState(self.exchange.eps, self.exchange.ksl, self.exchange.us_k)
+
+    def _fluid_work(self) -> None:
+        """Step 3 and the fields of its result for the next exchange."""
+        self.fluid_step()
+        self._update_fluid_fields()
 
     def fluid_step(self) -> None:
         """Step 3: advance the fluid with the implicit momentum exchange of the last exchange."""
@@ -207,16 +274,20 @@ class Coupler:
         self.times.fluid += time.perf_counter() - start
 
 
-def latest_time(case: Path) -> tuple[float, Path | None]:
-    best: tuple[float, Path | None] = (0.0, None)
-    for path in (case / "CFD").iterdir():
-        try:
-            t = float(path.name)
-        except ValueError:
-            continue
-        if path.is_dir() and t > best[0] and (path / "U").exists():
-            best = (t, path)
-    return best
+def write_checkpoint(case: Path, t: float, fluid: FluidSolver | None, dem: Liggghts) -> None:
+    """The fluid's fields (if given: rank 0's) into CFD/<t>/, then the DEM checkpoint of t; each under a
+    ``.part`` name, renamed once whole (`case.checkpoints`); then all but the newest two checkpoints are removed."""
+    name = checkpoints.time_name(t)
+    if fluid is not None:
+        part = case / "CFD" / f".{name}{checkpoints.PART}"
+        fluid.write_openfoam(part)  # Us written: the drag-weighted one
+        os.replace(part, case / "CFD" / name)
+    checkpoint = case / checkpoints.checkpoint_at(t)
+    dem.command(f"write_restart {paths.from_cfd(checkpoints.checkpoint_at(t))}{checkpoints.PART}")
+    if fluid is not None:  # rank 0: LIGGGHTS has written and closed the file when the command returns
+        os.replace(f"{checkpoint}{checkpoints.PART}", checkpoint)
+        for old in checkpoints.superseded_checkpoints(case):
+            old.unlink()
 
 
 def z_split(n_ranks: int, nz: int, field: str = "--np") -> str:
@@ -249,10 +320,16 @@ def run(case: Path) -> None:
     mesh = BoxMesh(ctx.nx, ctx.ny, ctx.nz, ctx.cell_size)
     comm = world()
     rank0 = comm.rank == 0
+    ready = compile_kernels()  # from numba's cache once `make setup` has filled it
+    if rank0:
+        print(f"numba kernels compiled or loaded in {ready:.1f} s", flush=True)
     placement = os.environ.get(FLUID_PLACEMENT_ENV, FLUID_PLACEMENTS[0])
     if placement not in FLUID_PLACEMENTS:
         raise SystemExit(f"{FLUID_PLACEMENT_ENV} = {placement!r}: choose one of {'|'.join(FLUID_PLACEMENTS)}")
     on_root = placement == "root" and comm.size > 1
+    overlap = os.environ.get(OVERLAP_ENV, OVERLAP_MODES[0])
+    if overlap not in OVERLAP_MODES:
+        raise SystemExit(f"{OVERLAP_ENV} = {overlap!r}: choose one of {'|'.join(OVERLAP_MODES)}")
     fluid = None
     if rank0 or not on_root:
         fluid = FluidSolver(
@@ -277,21 +354,27 @@ def run(case: Path) -> None:
         ctx.ddt_voidfraction,
         ctx.model_type,
         buoyancy="Archimedes" in ctx.force_model_names,  # the couplingProperties' force models
+        overlap=overlap == "on",
     )
     start = 0
     if os.environ.get(paths.RESUME_ENV) == "1":
-        t0, time_dir = latest_time(case)
-        if time_dir is None:
-            raise SystemExit(f"{case}: nothing to resume (no CFD time directory with U)")
+        point = checkpoints.resume_point(case)
+        if point is None:
+            raise SystemExit(f"{case}: nothing to resume (no write time with both its CFD fields and DEM checkpoint)")
+        if rank0:
+            moved = checkpoints.set_aside_after(case, point.time)
+            checkpoints.link_checkpoint(case, point)
+            print(f"resuming at t = {point.time:g} s ({point.checkpoint.name}); set aside: {len(moved)}", flush=True)
+        comm.Barrier()  # the checkpoint is in place before LIGGGHTS reads it
         if fluid is not None:
-            u = np.asarray(FoamFile(time_dir / "U")["internalField"], dtype=float)
+            u = np.asarray(FoamFile(point.fields / "U")["internalField"], dtype=float)
             fluid.set_velocity(grid(u, mesh))
-        start = round(t0 / ctx.dt)
+        start = round(point.time / ctx.dt)
     n_steps, every, interval = ctx.n_cfd_steps, ctx.write_every_cfd_steps, ctx.coupling_interval
     processors = None if comm.size == 1 else z_split(comm.size, mesh.nz)
     times = coupler.times
     log = case / "logs" / "liggghts_coupled.screen"
-    with Liggghts(cwd=case / "CFD", log=log, comm=comm if comm.size > 1 else None) as dem:
+    with coupler, Liggghts(cwd=case / "CFD", log=log, comm=comm if comm.size > 1 else None) as dem:
         dem.file(ctx.liggghts_path, processors=processors)
         dem.run(0)
         clock, cpu = time.perf_counter(), time.process_time()
@@ -308,9 +391,7 @@ def run(case: Path) -> None:
                 )
             if (k + 1) % every == 0 or k + 1 == n_steps:
                 written = time.perf_counter()
-                if fluid is not None and rank0:
-                    fluid.write_openfoam(case / "CFD" / f"{t:.10g}")  # Us written: the drag-weighted one
-                dem.command(f"write_restart {CHECKPOINT}")
+                write_checkpoint(case, t, fluid if rank0 else None, dem)
                 times.output += time.perf_counter() - written
             times.total = time.perf_counter() - clock
     times.cpu = time.process_time() - cpu

@@ -35,6 +35,7 @@ from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeRemaining
 
 from cfdem_collapse import __version__
 from cfdem_collapse.case.cfd import cfd_plan
+from cfdem_collapse.case.checkpoints import resume_point
 from cfdem_collapse.case.paths import CFDEM_CHECKPOINT, RESTART_DIR, RESUME_ENV, RUN_OUTPUTS, CasePaths, restart_step
 from cfdem_collapse.case.render import dem_plan
 from cfdem_collapse.errors import MissingFileError, RunError
@@ -257,11 +258,17 @@ def _mpi_yield_env(n_procs: int) -> dict[str, str]:
     return {"OMPI_MCA_mpi_yield_when_idle": os.environ.get("OMPI_MCA_mpi_yield_when_idle", "1")}
 
 
-def _resume_env(case: Path, resume: bool) -> dict[str, str]:
-    """The environment that makes a coupled run start from the CFDEM checkpoint (resume), else {}."""
+def _resume_env(case: Path, resume: bool, builtin: bool = False) -> dict[str, str]:
+    """The environment that makes a coupled run start from its checkpoint (resume), else {}: cfdemSolverPiso's
+    CFDEM_CHECKPOINT, or the built-in coupler's newest write time with its checkpoint (`checkpoints`)."""
     if not resume:
         return {}
-    if not CasePaths(case).cfdem_checkpoint.exists():
+    if builtin and resume_point(case) is None:
+        raise RunError(
+            f"{case}: nothing to resume (no CFD write time with its DEM checkpoint {CFDEM_CHECKPOINT.name}_<t>); "
+            "run without --resume"
+        )
+    if not builtin and not CasePaths(case).cfdem_checkpoint.exists():
         raise RunError(f"{case}: nothing to resume ({CFDEM_CHECKPOINT} missing); run without --resume")
     return {RESUME_ENV: "1"}
 
@@ -306,7 +313,7 @@ def builtin_commands(case: Path, scene: Scene, resume: bool, n_procs: int | None
         z_split(n, plan.nz, "--np" if n_procs else "numerics.n_procs")
     except ValueError as error:
         raise RunError(str(error)) from None
-    env = {**_mpi_yield_env(n), **_resume_env(case, resume)}
+    env = {**_mpi_yield_env(n), **_resume_env(case, resume, builtin=True)}
     module = ["-m", "cfdem_collapse.coupler"] if n == 1 else ["-m", "mpi4py", "-m", "cfdem_collapse.coupler"]
     coupled = Command(
         "coupler",

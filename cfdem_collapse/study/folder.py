@@ -30,6 +30,7 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
+from cfdem_collapse.case.checkpoints import resume_point
 from cfdem_collapse.case.paths import CFDEM_CHECKPOINT, MANIFEST
 from cfdem_collapse.case.render import render_case
 from cfdem_collapse.errors import StudyError
@@ -209,7 +210,7 @@ def claim_key(claim: dict[str, Any]) -> str:
 
 def resumable(case: Path) -> bool:
     """Whether `collapse run --resume` has a checkpoint to continue from (the runner's own restart files)."""
-    return latest_restart(case) is not None or (case / CFDEM_CHECKPOINT).exists()
+    return latest_restart(case) is not None or (case / CFDEM_CHECKPOINT).exists() or resume_point(case) is not None
 
 
 def member_commands(study: Path, state: MemberState, engine: str, force: bool) -> list[list[str]]:

@@ -10,6 +10,7 @@ inertial time t_I (250 CFD steps) they agree to ~1e-5 in kinetic energy and to t
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -21,35 +22,63 @@ import pytest
 
 from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.case.render import render_case
+from cfdem_collapse.coupler.engine import OVERLAP_ENV
 from cfdem_collapse.scene import presets
+from cfdem_collapse.scene.definition import Scene
 
 COLLAPSE = str(Path(sys.executable).with_name("collapse"))
 CFD_STEPS = 250
 
 
-def collapse(*args: str) -> None:
-    result = subprocess.run([COLLAPSE, *args], capture_output=True, text=True, timeout=900)
+def collapse(*args: str, env: dict[str, str] | None = None) -> None:
+    result = subprocess.run(
+        [COLLAPSE, *args], capture_output=True, text=True, timeout=900, env={**os.environ, **(env or {})}
+    )
     assert result.returncode == 0, (result.stdout + result.stderr)[-3000:]
 
 
-def test_collapse_on_two_ranks_keeps_every_grain_and_follows_one_rank(tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def packed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Scene, Path]:
+    """The short soft IM scene and its packing restart (one pour for every run of the module)."""
     scene = presets.preset("inertial", "M", 6).replace(particles={"youngs_modulus": 2.5e6})  # soft: fewer steps
-    ctx = cfd_plan(scene)
-    scene = scene.replace(numerics={"end_time": CFD_STEPS * ctx.dt, "n_frames": 5})
-    cases = {n: tmp_path / f"np{n}" for n in (1, 2)}
-    for case in cases.values():
-        render_case(scene, case)
+    scene = scene.replace(numerics={"end_time": CFD_STEPS * cfd_plan(scene).dt, "n_frames": 5})
+    case = tmp_path_factory.mktemp("packing") / "case"
+    render_case(scene, case)
     packing = subprocess.run(
-        ["liggghts", "-in", "in.liggghts_init"], cwd=cases[1] / "DEM", capture_output=True, text=True, timeout=600
+        ["liggghts", "-in", "in.liggghts_init"], cwd=case / "DEM", capture_output=True, text=True, timeout=600
     )
     assert packing.returncode == 0, packing.stdout[-2000:]
-    (cases[2] / "DEM/post").mkdir(parents=True, exist_ok=True)
-    shutil.copy(cases[1] / "DEM/post/packing.restart", cases[2] / "DEM/post/packing.restart")
-    series = {}
-    for n, case in cases.items():
-        collapse("run", str(case), "--engine", "builtin", "--np", str(n))
-        collapse("analyze", str(case))
-        series[n] = pd.read_csv(case / "post/series.csv")
+    return scene, case / "DEM/post/packing.restart"
+
+
+def released(packed: tuple[Scene, Path], case: Path, n_ranks: int, env: dict[str, str] | None = None) -> Path:
+    """`case` rendered from the packed scene, run on the built-in coupler with n_ranks and analysed."""
+    scene, restart = packed
+    render_case(scene, case)
+    (case / "DEM/post").mkdir(parents=True, exist_ok=True)
+    shutil.copy(restart, case / "DEM/post/packing.restart")
+    collapse("run", str(case), "--engine", "builtin", "--np", str(n_ranks), env=env)
+    collapse("analyze", str(case))
+    return case
+
+
+def outputs(case: Path) -> dict[str, bytes]:
+    """Every LIGGGHTS dump and every written fluid field of a case, by its path in the case."""
+    files = [*(case / "DEM/post/dumps").iterdir(), *(case / "CFD").glob("[0-9]*/*")]
+    return {str(f.relative_to(case)): f.read_bytes() for f in sorted(files) if f.is_file()}
+
+
+@pytest.fixture(scope="module")
+def one_rank(packed: tuple[Scene, Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return released(packed, tmp_path_factory.mktemp("np1") / "case", 1)
+
+
+def test_collapse_on_two_ranks_keeps_every_grain_and_follows_one_rank(
+    packed: tuple[Scene, Path], one_rank: Path, tmp_path: Path
+) -> None:
+    scene = packed[0]
+    cases = {1: one_rank, 2: released(packed, tmp_path / "np2", 2)}
+    series = {n: pd.read_csv(case / "post/series.csv") for n, case in cases.items()}
     one, two = series[1], series[2]
     assert "ranks=2 fluid=root" in (cases[2] / "logs/coupler.log").read_text()
     assert len(one) == len(two) == 6
@@ -65,6 +94,21 @@ def test_collapse_on_two_ranks_keeps_every_grain_and_follows_one_rank(tmp_path: 
     # two ranks sharing the one-rank run's work record at least about its CPU time
     cpu = {n: json.loads((case / "manifest.json").read_text())["commands"][-1]["cpu_time"] for n, case in cases.items()}
     assert cpu[2] > 0.5 * cpu[1] > 0
+
+
+def test_fluid_beside_the_dem_gives_the_sequential_order_bit_for_bit(
+    packed: tuple[Scene, Path], one_rank: Path, tmp_path: Path
+) -> None:
+    """The default run (the fluid step on its own thread while LIGGGHTS runs) against
+    CFDEM_COLLAPSE_OVERLAP=off (cfdemSolverPiso's order, one after the other): the same dumps and fluid
+    fields byte for byte, and the logs say which order ran."""
+    sequential = released(packed, tmp_path / "sequential", 1, env={OVERLAP_ENV: "off"})
+    logs = {case: (case / "logs/coupler.log").read_text() for case in (one_rank, sequential)}
+    assert "overlap=on" in logs[one_rank] and "overlap=off" in logs[sequential]
+    overlapped, ordered = outputs(one_rank), outputs(sequential)
+    assert len(ordered) > 5 and sum(name.startswith("CFD/") for name in ordered) >= 5  # dumps and fields
+    assert overlapped.keys() == ordered.keys()
+    assert [name for name in ordered if overlapped[name] != ordered[name]] == []
 
 
 def test_builtin_np_launches_mpirun_and_refuses_more_ranks_than_z_cells(tmp_path: Path) -> None:

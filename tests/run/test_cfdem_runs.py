@@ -24,7 +24,6 @@ from foamlib import FoamFile
 from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.case.paths import CFDEM_CHECKPOINT, PACKING
 from cfdem_collapse.case.render import render_case
-from cfdem_collapse.coupler.engine import latest_time
 from cfdem_collapse.run.cfdem_build import find_solver
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Scene
@@ -34,6 +33,19 @@ pytestmark = pytest.mark.skipif(find_solver() is None, reason="CFDEMcoupling is 
 
 CFD_STEPS = 250
 N_FRAMES = 5
+
+
+def latest_time(case: Path) -> tuple[float, Path | None]:
+    """The newest CFD time folder of a cfdem run with a U field (time 0 and None: none)."""
+    best: tuple[float, Path | None] = (0.0, None)
+    for path in (case / "CFD").iterdir():
+        try:
+            t = float(path.name)
+        except ValueError:
+            continue
+        if path.is_dir() and t > best[0] and (path / "U").exists():
+            best = (t, path)
+    return best
 
 
 def short_scene(n_procs: int = 1, cfd_steps: int = CFD_STEPS, n_frames: int = N_FRAMES) -> Scene:
