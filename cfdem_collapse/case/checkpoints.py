@@ -1,15 +1,23 @@
-"""The built-in coupler's checkpoints: which CFD time and which DEM restart a resumed run starts from.
+"""The coupled engines' checkpoints: which CFD time and which DEM restart a resumed run starts from.
 
-At every write time t the coupler writes the fluid's fields into ``CFD/.<t>.part/`` and renames the
-folder to ``CFD/<t>/``, then LIGGGHTS writes ``liggghts.restartCFDEM_<t>.part`` and that is renamed to
-``DEM/post/restart/liggghts.restartCFDEM_<t>`` (the name CFDEMcoupling's writeLiggghts gives a
-checkpoint with ``overwrite off``: liggghtsCommandModel::addTimeStamp, the time printed with %f).
-A rename is atomic, so whatever moment a run is killed at, each of the two is either whole or
-absent, and a write time is a resume point once both are there. A resumed run starts from the newest
-one: the fluid from its U, LIGGGHTS from its restart (linked to ``liggghts.restartCFDEM``, which the
-release script reads on resume); the outputs of later times that the killed run left (a time folder
-whose checkpoint it did not reach, older ``.part`` leftovers) are moved to ``archive/<UTC time>/``
-first, since the resumed run writes those times again. Of the checkpoints, the newest two are kept.
+At every write time t both coupled engines write the fluid's fields into ``CFD/<t>/`` (a decomposed
+cfdemSolverPiso run: ``CFD/processor<i>/<t>/``) and a DEM checkpoint
+``DEM/post/restart/liggghts.restartCFDEM_<t>``, the name CFDEMcoupling's writeLiggghts gives it with
+``overwrite off`` (liggghtsCommandModel::addTimeStamp: the time printed with %f). A write time is a
+resume point once both are whole:
+
+* the built-in coupler writes each under a ``.part`` name and renames it (atomic), the fields first;
+  whatever moment it is killed at, each is whole or absent;
+* cfdemSolverPiso writes them in place, within its time step t (the checkpoint in the coupling, the
+  fields at the step's end), so both are whole once its log has the next step's ``Time =`` line: the
+  ``horizon`` below.
+
+A resumed run starts from the newest resume point (`prepare_resume`): the fluid from its fields,
+LIGGGHTS from its checkpoint, linked to ``liggghts.restartCFDEM`` (what the release script reads on
+resume). The outputs of later times that the killed run left (a time folder whose checkpoint it did
+not reach, or one it was writing; ``.part`` leftovers) are moved to ``archive/<UTC time>/`` first, since
+the resumed run writes those times again. The built-in coupler keeps its newest two checkpoints;
+cfdemSolverPiso keeps every one.
 """
 
 from __future__ import annotations
@@ -26,6 +34,7 @@ __all__ = [
     "ResumePoint",
     "checkpoint_at",
     "link_checkpoint",
+    "prepare_resume",
     "superseded_checkpoints",
     "resume_point",
     "set_aside_after",
@@ -53,29 +62,36 @@ class ResumePoint(NamedTuple):
     """A write time with both its fluid fields and its DEM checkpoint."""
 
     time: float  #: s
-    fields: Path  #: CFD/<t>/
+    fields: Path  #: CFD/<t>/ (or CFD/processor0/<t>/)
     checkpoint: Path  #: DEM/post/restart/liggghts.restartCFDEM_<t>
 
 
-def _times(case: Path) -> dict[float, Path]:
-    found: dict[float, Path] = {}
+def _times(case: Path) -> dict[float, list[Path]]:
+    """Each write time's folders: CFD/<t>/ and CFD/processor<i>/<t>/."""
     cfd = paths.CasePaths(case).cfd
-    for folder in cfd.iterdir() if cfd.is_dir() else []:
-        try:
-            t = float(folder.name)
-        except ValueError:
-            continue
-        if t > 0 and folder.is_dir():
-            found[t] = folder
+    found: dict[float, list[Path]] = {}
+    for place in [cfd, *sorted(cfd.glob("processor[0-9]*"))] if cfd.is_dir() else []:
+        for folder in place.iterdir():
+            try:
+                t = float(folder.name)
+            except ValueError:
+                continue
+            if t > 0 and folder.is_dir():
+                found.setdefault(t, []).append(folder)
     return found
 
 
-def resume_point(case: Path) -> ResumePoint | None:
-    """The newest write time of the case whose fluid fields and DEM checkpoint are both whole (None: none)."""
-    for t, folder in sorted(_times(case).items(), reverse=True):
+def resume_point(case: Path, horizon: float | None = None) -> ResumePoint | None:
+    """The newest write time whose fluid fields (every folder of it) and DEM checkpoint are whole (None: none).
+
+    ``horizon``: the time of the last ``Time =`` line of a cfdemSolverPiso run's logs; only earlier write
+    times count (the module docstring)."""
+    for t, folders in sorted(_times(case).items(), reverse=True):
+        if horizon is not None and not t < horizon:
+            continue
         checkpoint = case / checkpoint_at(t)
-        if checkpoint.is_file() and (folder / "U").is_file():
-            return ResumePoint(t, folder, checkpoint)
+        if checkpoint.is_file() and all((folder / "U").is_file() for folder in folders):
+            return ResumePoint(t, folders[0], checkpoint)
     return None
 
 
@@ -83,7 +99,7 @@ def set_aside_after(case: Path, t: float) -> list[Path]:
     """Move the time folders and checkpoints after t, and every ``.part`` leftover, to archive/<UTC time>/.
 
     Returns where they went (nothing is deleted)."""
-    later = [folder for time, folder in _times(case).items() if time > t]
+    later = [folder for time, folders in _times(case).items() if time > t for folder in folders]
     restart_dir = paths.CasePaths(case).restart_dir
     later += [f for f in restart_dir.glob(f"{paths.CFDEM_CHECKPOINT.name}_*") if f.name.endswith(PART)]
     last = _stamp(checkpoint_at(t))
@@ -102,6 +118,17 @@ def set_aside_after(case: Path, t: float) -> list[Path]:
 def _stamp(checkpoint: Path) -> float:
     """The time in a checkpoint's name (rounded to 1e-6 s by %f: compare stamps with stamps, not with times)."""
     return float(checkpoint.name.rsplit("_", 1)[1])
+
+
+def prepare_resume(case: Path, horizon: float | None = None) -> tuple[ResumePoint, list[Path]] | None:
+    """The newest resume point, with the later outputs set aside and its checkpoint linked for the release
+    script; and where the set-aside outputs went (None: nothing to resume from)."""
+    point = resume_point(case, horizon)
+    if point is None:
+        return None
+    moved = set_aside_after(case, point.time)
+    link_checkpoint(case, point)
+    return point, moved
 
 
 def link_checkpoint(case: Path, point: ResumePoint) -> None:

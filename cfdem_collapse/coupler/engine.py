@@ -358,12 +358,11 @@ def run(case: Path) -> None:
     )
     start = 0
     if os.environ.get(paths.RESUME_ENV) == "1":
-        point = checkpoints.resume_point(case)
+        point = checkpoints.resume_point(case)  # every rank, before rank 0 moves anything
         if point is None:
             raise SystemExit(f"{case}: nothing to resume (no write time with both its CFD fields and DEM checkpoint)")
         if rank0:
-            moved = checkpoints.set_aside_after(case, point.time)
-            checkpoints.link_checkpoint(case, point)
+            _, moved = checkpoints.prepare_resume(case) or (point, [])
             print(f"resuming at t = {point.time:g} s ({point.checkpoint.name}); set aside: {len(moved)}", flush=True)
         comm.Barrier()  # the checkpoint is in place before LIGGGHTS reads it
         if fluid is not None:

@@ -35,7 +35,7 @@ from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeRemaining
 
 from cfdem_collapse import __version__
 from cfdem_collapse.case.cfd import cfd_plan
-from cfdem_collapse.case.checkpoints import resume_point
+from cfdem_collapse.case.checkpoints import prepare_resume, resume_point
 from cfdem_collapse.case.paths import CFDEM_CHECKPOINT, RESTART_DIR, RESUME_ENV, RUN_OUTPUTS, CasePaths, restart_step
 from cfdem_collapse.case.render import dem_plan
 from cfdem_collapse.errors import MissingFileError, RunError
@@ -160,6 +160,14 @@ def last_thermo_step(logs: list[Path]) -> int | None:
     return max(steps, default=None)
 
 
+def solver_horizon(case: Path) -> float | None:
+    """The simulated time of the last ``Time =`` line in the case's cfdemSolverPiso logs (None: none): the
+    write times before it are whole (`checkpoints`)."""
+    logs = sorted(CasePaths(case).logs.glob(f"{SOLVER}*.log"))
+    lines = [line for log in logs for line in log.read_text(errors="replace").splitlines()]
+    return max((t for line in lines if (t := foam_progress(line)) is not None), default=None)
+
+
 def latest_restart(case: Path) -> Path | None:
     """Newest complete LIGGGHTS restart file of an interrupted DEM-only run (None: none).
 
@@ -263,13 +271,11 @@ def _resume_env(case: Path, resume: bool, builtin: bool = False) -> dict[str, st
     CFDEM_CHECKPOINT, or the built-in coupler's newest write time with its checkpoint (`checkpoints`)."""
     if not resume:
         return {}
-    if builtin and resume_point(case) is None:
+    if resume_point(case, None if builtin else solver_horizon(case)) is None:
         raise RunError(
             f"{case}: nothing to resume (no CFD write time with its DEM checkpoint {CFDEM_CHECKPOINT.name}_<t>); "
             "run without --resume"
         )
-    if not builtin and not CasePaths(case).cfdem_checkpoint.exists():
-        raise RunError(f"{case}: nothing to resume ({CFDEM_CHECKPOINT} missing); run without --resume")
     return {RESUME_ENV: "1"}
 
 
@@ -534,6 +540,11 @@ def run_case(
         if force and manifest.status:
             console.print(f"previous results moved to {archive_outputs(case)}")
             manifest = Manifest.open(case)
+        if resume and engine is Engine.CFDEM:  # the built-in coupler prepares its own resume
+            prepared = prepare_resume(case, solver_horizon(case))
+            if prepared is not None:
+                point, moved = prepared
+                console.print(f"resuming at t = {point.time:g} s ({point.checkpoint.name}); set aside: {len(moved)}")
         return _run_commands(case, scene, engine, n_procs, commands, manifest, console)
 
 

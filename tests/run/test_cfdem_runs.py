@@ -22,12 +22,15 @@ import pytest
 from foamlib import FoamFile
 
 from cfdem_collapse.case.cfd import cfd_plan
-from cfdem_collapse.case.paths import CFDEM_CHECKPOINT, PACKING
+from cfdem_collapse.case.checkpoints import checkpoint_at, resume_point
+from cfdem_collapse.case.paths import ARCHIVE, CFDEM_CHECKPOINT, PACKING
 from cfdem_collapse.case.render import render_case
-from cfdem_collapse.run.cfdem_build import find_solver
+from cfdem_collapse.run.cfdem_build import SOLVER, find_solver
+from cfdem_collapse.run.runner import solver_horizon
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Scene
 from tests.conftest import COLLAPSE, collapse, interruptible, liggghts
+from tests.run.test_faults import kill
 
 pytestmark = pytest.mark.skipif(find_solver() is None, reason="CFDEMcoupling is not built here (`make cfdem`)")
 
@@ -100,7 +103,8 @@ def test_serial_run_is_a_collapse(serial: tuple[Path, pd.DataFrame]) -> None:
     assert 1e-3 * series["E0"].iloc[-1] < energy.iloc[-1] < series["E0"].iloc[-1]  # moving, bounded by E_0
     assert series["Ekx_f"].iloc[-1] > 0  # the fluid energies come from cfdemSolverPiso's U fields
     assert (case / "figures/kinetic_energy.png").exists() and (case / "figures/snapshots.png").exists()
-    assert (case / CFDEM_CHECKPOINT).exists()
+    # a DEM checkpoint at every write time, named as CFD's time folders are (the pairs --resume chooses from)
+    assert all((case / checkpoint_at(t)).is_file() for t in series["t"].iloc[1:])
 
 
 def test_two_ranks_follow_one(serial: tuple[Path, pd.DataFrame], packing: Path, tmp_path: Path) -> None:
@@ -128,7 +132,7 @@ def test_interrupted_run_resumes_from_cfdem_checkpoint(
         [str(COLLAPSE), "run", str(case), "--engine", "cfdem"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
     )
     deadline = time.time() + 300
-    while not (case / CFDEM_CHECKPOINT).exists() and time.time() < deadline:
+    while resume_point(case) is None and time.time() < deadline:
         time.sleep(0.2)
     time.sleep(0.5)  # past the first write time
     process.send_signal(signal.SIGINT)
@@ -147,6 +151,40 @@ def test_interrupted_run_resumes_from_cfdem_checkpoint(
     one = serial[1]
     assert len(series) == len(one) and series["n_p"].iloc[-1] == one["n_p"].iloc[-1]
     # the restart carries the grains exactly and the fluid to its 10 written digits
+    assert np.abs(series["x_f"] - one["x_f"]).max() < 0.25 * short_scene().d_p
+
+
+def test_killed_while_writing_a_time_resumes_from_the_write_before(
+    serial: tuple[Path, pd.DataFrame], packing: Path, tmp_path: Path
+) -> None:
+    """SIGKILL after the second write time; then the state a kill during cfdemSolverPiso's write of its newest
+    time t leaves is made from that real output: t's U cut, the log ending in step t. --resume passes t over
+    (its log has not passed it), starts from the write before, moves t's outputs to archive/ and finishes the
+    run with every frame."""
+    case = prepared(tmp_path / "IM", packing)
+    process = subprocess.Popen(
+        [str(COLLAPSE), "run", str(case), "--engine", "cfdem"], start_new_session=True, stderr=subprocess.PIPE
+    )
+    deadline = time.time() + 300
+    while len(list((case / "DEM/post/restart").glob(f"{CFDEM_CHECKPOINT.name}_*"))) < 2 and time.time() < deadline:
+        time.sleep(0.1)
+    kill(process)
+    newest = resume_point(case)
+    assert newest is not None
+    u = newest.fields / "U"
+    u.write_bytes(u.read_bytes()[: u.stat().st_size // 2])
+    log = case / "logs" / f"{SOLVER}.log"
+    lines = log.read_text().splitlines(keepends=True)
+    step = next(i for i, line in enumerate(lines) if line.strip() == f"Time = {newest.fields.name}")
+    after = next((i for i in range(step + 1, len(lines)) if lines[i].startswith("Time = ")), len(lines))
+    log.write_text("".join(lines[:after]))
+    before = resume_point(case, solver_horizon(case))
+    assert before is not None and before.time < newest.time
+    series = run_and_analyze(case, "--engine", "cfdem", "--resume")
+    assert json.loads((case / "manifest.json").read_text())["status"] == "finished"
+    assert len(list((case / ARCHIVE).glob(f"*/CFD/{newest.fields.name}/U"))) == 1  # set aside, not overwritten
+    one = serial[1]
+    assert len(series) == len(one) and series["n_p"].iloc[-1] == one["n_p"].iloc[-1]
     assert np.abs(series["x_f"] - one["x_f"]).max() < 0.25 * short_scene().d_p
 
 
