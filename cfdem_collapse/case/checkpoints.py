@@ -15,9 +15,9 @@ resume point once both are whole:
 A resumed run starts from the newest resume point (`prepare_resume`): the fluid from its fields,
 LIGGGHTS from its checkpoint, linked to ``liggghts.restartCFDEM`` (what the release script reads on
 resume). The outputs of later times that the killed run left (a time folder whose checkpoint it did
-not reach, or one it was writing; ``.part`` leftovers) are moved to ``archive/<UTC time>/`` first, since
-the resumed run writes those times again. The built-in coupler keeps its newest two checkpoints;
-cfdemSolverPiso keeps every one.
+not reach, or one it was writing; the frames after t; ``.part`` leftovers) are moved to
+``archive/<UTC time>/`` first, since the resumed run writes those times again. The built-in coupler
+keeps its newest two checkpoints; cfdemSolverPiso keeps every one.
 """
 
 from __future__ import annotations
@@ -37,6 +37,8 @@ __all__ = [
     "prepare_resume",
     "superseded_checkpoints",
     "resume_point",
+    "frames_after",
+    "set_aside",
     "set_aside_after",
     "time_name",
 ]
@@ -95,19 +97,32 @@ def resume_point(case: Path, horizon: float | None = None) -> ResumePoint | None
     return None
 
 
-def set_aside_after(case: Path, t: float) -> list[Path]:
-    """Move the time folders and checkpoints after t, and every ``.part`` leftover, to archive/<UTC time>/.
-
-    Returns where they went (nothing is deleted)."""
+def set_aside_after(case: Path, t: float, dem_dt: float) -> list[Path]:
+    """Move the time folders, checkpoints and frames after t, and every ``.part`` leftover, to
+    archive/<UTC time>/ (``dem_dt``: the DEM time step, which numbers the frames). Returns where they went."""
     later = [folder for time, folders in _times(case).items() if time > t for folder in folders]
     restart_dir = paths.CasePaths(case).restart_dir
     later += [f for f in restart_dir.glob(f"{paths.CFDEM_CHECKPOINT.name}_*") if f.name.endswith(PART)]
     last = _stamp(checkpoint_at(t))
     later += [f for f in restart_dir.glob(f"{paths.CFDEM_CHECKPOINT.name}_*[0-9]") if _stamp(f) > last]
     later += list(paths.CasePaths(case).cfd.glob(f".*{PART}"))
+    return set_aside(case, later + frames_after(case, round(t / dem_dt)))
+
+
+def frames_after(case: Path, step: int) -> list[Path]:
+    """The LIGGGHTS dump files of the frames after DEM step `step` (dump.<step>.liggghts)."""
+    dumps = paths.CasePaths(case).dumps
+    return [f for f in dumps.glob(paths.DUMP_PATTERN) if int(f.name.split(".")[1]) > step] if dumps.is_dir() else []
+
+
+def set_aside(case: Path, outputs: list[Path]) -> list[Path]:
+    """Move outputs of the case to archive/<UTC time>/ under their paths in the case; returns where they went.
+
+    What a resumed run writes again goes there first, so that a kill while it is written again loses no
+    whole file, and nothing is overwritten."""
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     moved = []
-    for src in later:
+    for src in outputs:
         dst = paths.CasePaths(case).archive / stamp / src.relative_to(case)
         dst.parent.mkdir(parents=True, exist_ok=True)
         src.rename(dst)
@@ -120,13 +135,13 @@ def _stamp(checkpoint: Path) -> float:
     return float(checkpoint.name.rsplit("_", 1)[1])
 
 
-def prepare_resume(case: Path, horizon: float | None = None) -> tuple[ResumePoint, list[Path]] | None:
+def prepare_resume(case: Path, dem_dt: float, horizon: float | None = None) -> tuple[ResumePoint, list[Path]] | None:
     """The newest resume point, with the later outputs set aside and its checkpoint linked for the release
     script; and where the set-aside outputs went (None: nothing to resume from)."""
     point = resume_point(case, horizon)
     if point is None:
         return None
-    moved = set_aside_after(case, point.time)
+    moved = set_aside_after(case, point.time, dem_dt)
     link_checkpoint(case, point)
     return point, moved
 

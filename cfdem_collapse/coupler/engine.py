@@ -362,7 +362,7 @@ def run(case: Path) -> None:
         if point is None:
             raise SystemExit(f"{case}: nothing to resume (no write time with both its CFD fields and DEM checkpoint)")
         if rank0:
-            _, moved = checkpoints.prepare_resume(case) or (point, [])
+            _, moved = checkpoints.prepare_resume(case, scene.dt) or (point, [])
             print(f"resuming at t = {point.time:g} s ({point.checkpoint.name}); set aside: {len(moved)}", flush=True)
         comm.Barrier()  # the checkpoint is in place before LIGGGHTS reads it
         if fluid is not None:

@@ -35,7 +35,7 @@ from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeRemaining
 
 from cfdem_collapse import __version__
 from cfdem_collapse.case.cfd import cfd_plan
-from cfdem_collapse.case.checkpoints import prepare_resume, resume_point
+from cfdem_collapse.case.checkpoints import frames_after, prepare_resume, resume_point, set_aside
 from cfdem_collapse.case.paths import CFDEM_CHECKPOINT, RESTART_DIR, RESUME_ENV, RUN_OUTPUTS, CasePaths, restart_step
 from cfdem_collapse.case.render import dem_plan
 from cfdem_collapse.errors import MissingFileError, RunError
@@ -540,12 +540,25 @@ def run_case(
         if force and manifest.status:
             console.print(f"previous results moved to {archive_outputs(case)}")
             manifest = Manifest.open(case)
-        if resume and engine is Engine.CFDEM:  # the built-in coupler prepares its own resume
-            prepared = prepare_resume(case, solver_horizon(case))
-            if prepared is not None:
-                point, moved = prepared
-                console.print(f"resuming at t = {point.time:g} s ({point.checkpoint.name}); set aside: {len(moved)}")
+        if resume:
+            _set_aside_for_resume(case, scene, engine, console)
         return _run_commands(case, scene, engine, n_procs, commands, manifest, console)
+
+
+def _set_aside_for_resume(case: Path, scene: Scene, engine: Engine, console: Console) -> None:
+    """Move what a resumed run writes again to archive/ (`checkpoints.set_aside`): the frames after the DEM-only
+    run's restart; cfdemSolverPiso's later time folders, checkpoints and frames (the built-in coupler does this
+    itself, on rank 0)."""
+    if engine is Engine.LIGGGHTS:
+        restart = latest_restart(case)
+        if restart is not None:
+            moved = set_aside(case, frames_after(case, restart_step(restart)))
+            console.print(f"resuming at step {restart_step(restart)} ({restart.name}); set aside: {len(moved)}")
+    elif engine is Engine.CFDEM:
+        prepared = prepare_resume(case, scene.dt, solver_horizon(case))
+        if prepared is not None:
+            point, moved = prepared
+            console.print(f"resuming at t = {point.time:g} s ({point.checkpoint.name}); set aside: {len(moved)}")
 
 
 def _run_commands(

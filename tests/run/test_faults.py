@@ -21,7 +21,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from cfdem_collapse.case.paths import DUMP_DIR, RESTART_DIR, CasePaths, restart_step
+from cfdem_collapse.case.paths import ARCHIVE, DUMP_DIR, RESTART_DIR, CasePaths, restart_step
 from cfdem_collapse.errors import DumpFormatError
 from cfdem_collapse.output.dumps import dump_files, read_file, read_frames
 from cfdem_collapse.run.runner import latest_restart
@@ -48,8 +48,17 @@ def final_steps(scene: Scene | None = None) -> list[int]:
 
 def complete_frames(case: Path) -> list[int]:
     """Steps of the dump files that read as whole frames."""
+    return whole_frames(case / DUMP_DIR)
+
+
+def archived_frames(case: Path) -> set[int]:
+    """Steps of the whole frames that resumed runs moved to archive/ before writing them again."""
+    return {step for folder in (case / ARCHIVE).glob(f"*/{DUMP_DIR}") for step in whole_frames(folder)}
+
+
+def whole_frames(folder: Path) -> list[int]:
     steps: list[int] = []
-    for path in dump_files(case / DUMP_DIR) if (case / DUMP_DIR).is_dir() else []:
+    for path in dump_files(folder) if folder.is_dir() else []:
         try:
             steps += [frame.step for frame in read_file(path)]
         except DumpFormatError:
@@ -126,16 +135,15 @@ def test_resume_passes_over_a_restart_cut_while_written(packed: Path, tmp_path: 
 
 def test_killed_at_random_moments_loses_no_complete_frame_and_resumes(packed: Path, tmp_path: Path) -> None:  # noqa: F811
     """Up to six SIGKILLs at random moments of the release (the first after its first complete restart, so that
-    there is something to resume): after each, `collapse analyze` reads every complete frame, the frames before
-    the restart it resumed from are all still there (those after it are rewritten), and a complete restart is
-    found; the last resume finishes the run with every frame."""
+    there is something to resume): after each, `collapse analyze` reads every complete frame, no whole frame is
+    lost (those after the restart a run resumed from were moved to archive/ before it wrote them again), and a
+    complete restart is found; the last resume finishes the run with every frame."""
     case = long_case(packed, tmp_path / "killed")
     rng = random.Random(20261217)
     dt = long_scene().dt
     kills = 0
     for attempt in range(6):
-        start = latest_restart(case)
-        kept = {s for s in complete_frames(case) if start is not None and s < restart_step(start)}  # not rewritten
+        kept = set(complete_frames(case))
         args = ["run", str(case), *(["--resume"] if attempt else [])]
         logs = {log: log.read_bytes() for log in (case / "logs").glob("release*.log")}
         process = subprocess.Popen([str(COLLAPSE), *args], start_new_session=True, stderr=subprocess.PIPE, text=True)
@@ -153,7 +161,7 @@ def test_killed_at_random_moments_loses_no_complete_frame_and_resumes(packed: Pa
         kills += 1
         assert all(log.read_bytes() == text for log, text in logs.items()), "a run's log was written over"
         frames = complete_frames(case)
-        assert kept <= set(frames), f"attempt {attempt}: complete frames lost"
+        assert kept <= set(frames) | archived_frames(case), f"attempt {attempt}: complete frames lost"
         result = collapse("analyze", str(case))
         assert result.returncode == 0, result.stderr
         series = pd.read_csv(case / "post/series.csv")
