@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -179,6 +180,52 @@ def test_slurm_gives_the_local_numbers(
     ours = pd.read_csv(study / "study.csv").set_index("id").loc[VALID, NUMBERS]
     local = pd.read_csv(local_study[0] / "study.csv").set_index("id").loc[VALID, NUMBERS]
     pd.testing.assert_frame_equal(ours, local)
+
+
+#: One tiny member that needs a few minutes of release: Slurm's time limit (1 min) stops it part-way.
+LONG_SPEC = """\
+name = "time-limit"
+description = "one member longer than its Slurm time limit"
+reference = "FM-r6-s1"
+
+[base]
+regime = "free-fall"
+size = "M"
+resolution = 6
+
+[set]
+numerics.end_time = 5.0
+numerics.n_frames = 50
+particles.youngs_modulus = 2.5e6
+
+[[members]]
+numerics.seed = 1
+"""
+
+
+def test_a_member_stopped_by_slurms_time_limit_resumes_from_its_last_restart(
+    slurm: dict[str, str], tmp_path: Path
+) -> None:
+    """sbatch --time 1: slurmctld stops the member a minute in (SIGTERM, then SIGKILL); the next `study run`
+    continues it from the last whole restart (not from the start) to the end, with every frame."""
+    spec, study = tmp_path / "long.toml", tmp_path / "long"
+    spec.write_text(LONG_SPEC)
+    member = "FM-r6-s1"
+    first = collapse("study", "run", str(spec), "--out", str(study), "--executor", "slurm", "--time", "1", env=slurm)
+    assert manifest(study, member).get("status") in ("running", "interrupted"), first.stderr
+    status = collapse("study", "status", str(study), env=slurm).stdout
+    assert member in status and "interrupted" in status
+    releases = [c for c in manifest(study, member)["commands"] if c["name"] == "release"]
+    assert len(releases) == 1  # stopped in its release, after a restart
+    again = collapse("study", "run", str(spec), "--out", str(study), "--executor", "slurm", env=slurm)
+    assert "1 to run (slurm)" in again.stderr, again.stderr
+    data = manifest(study, member)
+    assert data["status"] == "finished"
+    resumed = [c for c in data["commands"] if c["name"] == "release"][-1]
+    first_row = re.search(r"^\s+Step.*\n\s+(\d+)\s", Path(resumed["log"]).read_text(), re.M)
+    assert first_row is not None and int(first_row.group(1)) > 0  # from a restart, not from the packing
+    series = pd.read_csv(study / "members" / member / "post/series.csv")
+    assert len(series) == 51
 
 
 #: The mini study's E = 2.5e6 members under other ids (E set, not varied), and a seed it has not run.
