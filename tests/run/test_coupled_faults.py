@@ -1,9 +1,10 @@
-"""Crash consistency of the built-in coupler on the real LIGGGHTS: a coupled run killed at any moment resumes
+"""Crash consistency of the coupled engines on the real solvers: a coupled run killed at any moment resumes
 from its newest write time that has both its fluid fields and its DEM checkpoint (`case.checkpoints`).
 
 The run is killed with SIGKILL on its whole process group at random moments of the release, several times
-over; the one state a random kill rarely hits (the fluid's time folder written, its DEM checkpoint not yet)
-is also made on purpose, from a killed run's real output, by taking its newest checkpoint away.
+over, on the built-in coupler and on cfdemSolverPiso; the one state a random kill rarely hits on the built-in
+coupler (the fluid's time folder written, its DEM checkpoint not yet) is also made on purpose, from a killed
+run's real output, by taking its newest checkpoint away (tests/run/test_cfdem_runs.py makes cfdemSolverPiso's).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import random
 import shutil
 import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -24,11 +26,17 @@ from cfdem_collapse.case import checkpoints
 from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.case.paths import ARCHIVE, PACKING
 from cfdem_collapse.case.render import render_case
+from cfdem_collapse.run.cfdem_build import find_solver
+from cfdem_collapse.run.runner import solver_horizon
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Scene
 from tests.conftest import COLLAPSE, collapse
 from tests.run.test_faults import kill
 
+ENGINES = [
+    "builtin",
+    pytest.param("cfdem", marks=pytest.mark.skipif(find_solver() is None, reason="CFDEMcoupling is not built here")),
+]
 CFD_STEPS, WRITES = 400, 20
 
 
@@ -60,21 +68,29 @@ def copy(packed: Path, case: Path) -> Path:
 
 
 @pytest.fixture(scope="module")
-def uninterrupted(packed: Path) -> pd.DataFrame:
-    case = copy(packed, packed.parent / "uninterrupted")
-    for args in (("run", str(case), "--engine", "builtin"), ("analyze", str(case))):
-        result = collapse(*args)
-        assert result.returncode == 0, result.stderr[-3000:]
-    return pd.read_csv(case / "post/series.csv")
+def uninterrupted(packed: Path) -> Callable[[str], pd.DataFrame]:
+    """The series of the case run without a kill, per engine (run once each)."""
+    runs: dict[str, pd.DataFrame] = {}
+
+    def series(engine: str) -> pd.DataFrame:
+        if engine not in runs:
+            case = copy(packed, packed.parent / f"uninterrupted-{engine}")
+            for args in (("run", str(case), "--engine", engine), ("analyze", str(case))):
+                result = collapse(*args)
+                assert result.returncode == 0, result.stderr[-3000:]
+            runs[engine] = pd.read_csv(case / "post/series.csv")
+        return runs[engine]
+
+    return series
 
 
-def killed_after_a_write(case: Path, pause: float, resume: bool, writes: int = 1) -> None:
+def killed_after_a_write(case: Path, pause: float, resume: bool, writes: int = 1, engine: str = "builtin") -> None:
     """Start `collapse run` (or --resume), wait until it has written `writes` resume points past the one it
     started from and `pause` s more, and SIGKILL it and its solvers; fails if the run finished first."""
     before = checkpoints.resume_point(case)
     interval = coupled_scene().end_time / WRITES
     goal = (before.time if before is not None else 0.0) + (writes - 0.5) * interval
-    args = ["run", str(case), "--engine", "builtin", *(["--resume"] if resume else [])]
+    args = ["run", str(case), "--engine", engine, *(["--resume"] if resume else [])]
     process = subprocess.Popen([str(COLLAPSE), *args], start_new_session=True, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 300
 
@@ -89,19 +105,22 @@ def killed_after_a_write(case: Path, pause: float, resume: bool, writes: int = 1
     kill(process)
 
 
-def assert_resumable_and_readable(case: Path) -> None:
-    """A resume point, every time folder whole (each field with a value per cell), and `collapse analyze` works."""
-    assert checkpoints.resume_point(case) is not None
-    n_cells = cfd_plan(coupled_scene()).n_cells
-    for name in write_times(case):
-        for field in ("U", "p", "voidfraction", "Us", "Ksl"):
-            assert len(FoamFile(case / "CFD" / name / field)["internalField"]) == n_cells, f"{name}/{field} cut"
+def assert_resumable_and_readable(case: Path, engine: str) -> None:
+    """A resume point and `collapse analyze` works; on the built-in coupler every time folder is whole (each
+    field with a value per cell: they are renamed into place), where cfdemSolverPiso writes its in place."""
+    horizon = solver_horizon(case) if engine == "cfdem" else None
+    assert checkpoints.resume_point(case, horizon) is not None
+    if engine == "builtin":
+        n_cells = cfd_plan(coupled_scene()).n_cells
+        for name in write_times(case):
+            for field in ("U", "p", "voidfraction", "Us", "Ksl"):
+                assert len(FoamFile(case / "CFD" / name / field)["internalField"]) == n_cells, f"{name}/{field} cut"
     result = collapse("analyze", str(case))
     assert result.returncode == 0, result.stderr[-3000:]
 
 
-def finish(case: Path) -> pd.DataFrame:
-    for args in (("run", str(case), "--engine", "builtin", "--resume"), ("analyze", str(case))):
+def finish(case: Path, engine: str = "builtin") -> pd.DataFrame:
+    for args in (("run", str(case), "--engine", engine, "--resume"), ("analyze", str(case))):
         result = collapse(*args)
         assert result.returncode == 0, result.stderr[-3000:]
     assert json.loads((case / "manifest.json").read_text())["status"] == "finished"
@@ -116,21 +135,22 @@ def assert_like(series: pd.DataFrame, uninterrupted: pd.DataFrame) -> None:
     assert np.abs(series["x_f"] - uninterrupted["x_f"]).max() < 0.25 * coupled_scene().d_p
 
 
+@pytest.mark.parametrize("engine", ENGINES)
 def test_killed_at_random_moments_resumes_from_its_last_whole_write(
-    packed: Path, uninterrupted: pd.DataFrame, tmp_path: Path
+    packed: Path, uninterrupted: Callable[[str], pd.DataFrame], tmp_path: Path, engine: str
 ) -> None:
     case = copy(packed, tmp_path / "killed")
     rng = random.Random(20261218)
     for attempt in range(3):
-        killed_after_a_write(case, rng.uniform(0.0, 1.5), resume=attempt > 0)
-        assert_resumable_and_readable(case)
-    series = finish(case)
-    assert write_times(case) == [checkpoints.time_name(t) for t in series["t"].iloc[1:]]  # each write time once
-    assert_like(series, uninterrupted)
+        killed_after_a_write(case, rng.uniform(0.0, 1.5), resume=attempt > 0, engine=engine)
+        assert_resumable_and_readable(case, engine)
+    series = finish(case, engine)
+    assert [float(name) for name in write_times(case)] == pytest.approx(series["t"].iloc[1:].tolist())  # each once
+    assert_like(series, uninterrupted(engine))
 
 
 def test_a_kill_between_the_fields_and_the_checkpoint_resumes_from_the_write_before(
-    packed: Path, uninterrupted: pd.DataFrame, tmp_path: Path
+    packed: Path, uninterrupted: Callable[[str], pd.DataFrame], tmp_path: Path
 ) -> None:
     """The state a kill leaves after CFD/<t>/ and before its DEM checkpoint: the resumed run starts from the
     write before t (its log says so), moves CFD/<t>/ to archive/ (kept, not overwritten) and writes t again."""
@@ -146,5 +166,5 @@ def test_a_kill_between_the_fields_and_the_checkpoint_resumes_from_the_write_bef
     assert any(f"resuming at t = {before.time:g} s" in f.read_text() for f in log)
     set_aside = list((case / ARCHIVE).glob(f"*/CFD/{newest.fields.name}/U"))
     assert len(set_aside) == 1
-    assert write_times(case) == [checkpoints.time_name(t) for t in series["t"].iloc[1:]]
-    assert_like(series, uninterrupted)
+    assert [float(name) for name in write_times(case)] == pytest.approx(series["t"].iloc[1:].tolist())  # each once
+    assert_like(series, uninterrupted("builtin"))
