@@ -31,11 +31,11 @@ from pathlib import Path
 from typing import Any
 
 from cfdem_collapse.case.checkpoints import resume_point
-from cfdem_collapse.case.paths import CFDEM_CHECKPOINT, MANIFEST
+from cfdem_collapse.case.paths import MANIFEST
 from cfdem_collapse.case.render import render_case
 from cfdem_collapse.errors import StudyError
 from cfdem_collapse.run.lock import live_holder
-from cfdem_collapse.run.runner import latest_restart
+from cfdem_collapse.run.runner import latest_restart, solver_horizon
 from cfdem_collapse.study.members import Member
 from cfdem_collapse.study.spec import ENGINE_AXIS, StudySpec
 
@@ -209,8 +209,9 @@ def claim_key(claim: dict[str, Any]) -> str:
 
 
 def resumable(case: Path) -> bool:
-    """Whether `collapse run --resume` has a checkpoint to continue from (the runner's own restart files)."""
-    return latest_restart(case) is not None or (case / CFDEM_CHECKPOINT).exists() or resume_point(case) is not None
+    """Whether `collapse run --resume` has a checkpoint to continue from: a DEM-only run's restart, or a coupled
+    run's write time with its checkpoint (for cfdemSolverPiso one its log has passed)."""
+    return latest_restart(case) is not None or resume_point(case, solver_horizon(case)) is not None
 
 
 def member_commands(study: Path, state: MemberState, engine: str, force: bool) -> list[list[str]]:
