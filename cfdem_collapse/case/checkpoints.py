@@ -32,6 +32,7 @@ from cfdem_collapse.case import paths
 __all__ = [
     "PART",
     "ResumePoint",
+    "archive_folder",
     "checkpoint_at",
     "link_checkpoint",
     "prepare_resume",
@@ -101,29 +102,38 @@ def set_aside_after(case: Path, t: float, dem_dt: float) -> list[Path]:
     """Move the time folders, checkpoints and frames after t, and every ``.part`` leftover, to
     archive/<UTC time>/ (``dem_dt``: the DEM time step, which numbers the frames). Returns where they went."""
     later = [folder for time, folders in _times(case).items() if time > t for folder in folders]
-    restart_dir = paths.CasePaths(case).restart_dir
-    later += [f for f in restart_dir.glob(f"{paths.CFDEM_CHECKPOINT.name}_*") if f.name.endswith(PART)]
+    later += paths.CasePaths(case).restart_dir.glob(f"{paths.CFDEM_CHECKPOINT.name}_*{PART}")
     last = _stamp(checkpoint_at(t))
-    later += [f for f in restart_dir.glob(f"{paths.CFDEM_CHECKPOINT.name}_*[0-9]") if _stamp(f) > last]
-    later += list(paths.CasePaths(case).cfd.glob(f".*{PART}"))
+    later += [f for f in _whole_checkpoints(case) if _stamp(f) > last]
+    later += paths.CasePaths(case).cfd.glob(f".*{PART}")
     return set_aside(case, later + frames_after(case, round(t / dem_dt)))
+
+
+def _whole_checkpoints(case: Path) -> list[Path]:
+    """The case's checkpoints under their final names, oldest first."""
+    return sorted(paths.CasePaths(case).restart_dir.glob(f"{paths.CFDEM_CHECKPOINT.name}_*[0-9]"), key=_stamp)
 
 
 def frames_after(case: Path, step: int) -> list[Path]:
     """The LIGGGHTS dump files of the frames after DEM step `step` (dump.<step>.liggghts)."""
-    dumps = paths.CasePaths(case).dumps
-    return [f for f in dumps.glob(paths.DUMP_PATTERN) if int(f.name.split(".")[1]) > step] if dumps.is_dir() else []
+    return [f for f in paths.CasePaths(case).dumps.glob(paths.DUMP_PATTERN) if paths.output_step(f) > step]
 
 
-def set_aside(case: Path, outputs: list[Path]) -> list[Path]:
-    """Move outputs of the case to archive/<UTC time>/ under their paths in the case; returns where they went.
+def archive_folder(case: Path) -> Path:
+    """archive/<UTC time>/ of the case: where outputs it would otherwise overwrite go (nothing is deleted)."""
+    return paths.CasePaths(case).archive / datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+
+
+def set_aside(case: Path, outputs: list[Path], folder: Path | None = None) -> list[Path]:
+    """Move outputs of the case into `folder` (default: a new `archive_folder`) under their paths in the case;
+    returns where they went.
 
     What a resumed run writes again goes there first, so that a kill while it is written again loses no
     whole file, and nothing is overwritten."""
-    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+    folder = folder or archive_folder(case)
     moved = []
     for src in outputs:
-        dst = paths.CasePaths(case).archive / stamp / src.relative_to(case)
+        dst = folder / src.relative_to(case)
         dst.parent.mkdir(parents=True, exist_ok=True)
         src.rename(dst)
         moved.append(dst)
@@ -157,6 +167,4 @@ def link_checkpoint(case: Path, point: ResumePoint) -> None:
 
 def superseded_checkpoints(case: Path) -> list[Path]:
     """The whole checkpoints but the newest `KEEP` (removed once a newer one is whole)."""
-    restart_dir = paths.CasePaths(case).restart_dir
-    whole = sorted(restart_dir.glob(f"{paths.CFDEM_CHECKPOINT.name}_*[0-9]"), key=_stamp)
-    return whole[:-KEEP]
+    return _whole_checkpoints(case)[:-KEEP]

@@ -124,11 +124,11 @@ class CasePaths:
 
     def restarts(self) -> list[Path]:
         """The release run's restart files, oldest first."""
-        return sorted(self.restart_dir.glob(RESTART_PATTERN), key=restart_step)
+        return sorted(self.restart_dir.glob(RESTART_PATTERN), key=output_step)
 
 
-def restart_step(path: Path) -> int:
-    """The step of a release-run restart file (run.<step>.restart)."""
+def output_step(path: Path) -> int:
+    """The DEM step in the name of a release-run restart or dump file (run.<step>.restart, dump.<step>.liggghts)."""
     return int(path.name.split(".")[1])
 
 

@@ -35,8 +35,8 @@ from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeRemaining
 
 from cfdem_collapse import __version__
 from cfdem_collapse.case.cfd import cfd_plan
-from cfdem_collapse.case.checkpoints import frames_after, prepare_resume, resume_point, set_aside
-from cfdem_collapse.case.paths import CFDEM_CHECKPOINT, RESTART_DIR, RESUME_ENV, RUN_OUTPUTS, CasePaths, restart_step
+from cfdem_collapse.case.checkpoints import archive_folder, frames_after, prepare_resume, resume_point, set_aside
+from cfdem_collapse.case.paths import CFDEM_CHECKPOINT, RESTART_DIR, RESUME_ENV, RUN_OUTPUTS, CasePaths, output_step
 from cfdem_collapse.case.render import dem_plan
 from cfdem_collapse.errors import MissingFileError, RunError
 from cfdem_collapse.files import write_text
@@ -181,7 +181,7 @@ def latest_restart(case: Path) -> Path | None:
     horizon = last_thermo_step(sorted(case_paths.logs.glob("release*.log")))
     if horizon is None:
         return None
-    complete = [f for f in case_paths.restarts() if restart_step(f) <= horizon]
+    complete = [f for f in case_paths.restarts() if output_step(f) <= horizon]
     return complete[-1] if complete else None
 
 
@@ -266,12 +266,12 @@ def _mpi_yield_env(n_procs: int) -> dict[str, str]:
     return {"OMPI_MCA_mpi_yield_when_idle": os.environ.get("OMPI_MCA_mpi_yield_when_idle", "1")}
 
 
-def _resume_env(case: Path, resume: bool, builtin: bool = False) -> dict[str, str]:
-    """The environment that makes a coupled run start from its checkpoint (resume), else {}: cfdemSolverPiso's
-    CFDEM_CHECKPOINT, or the built-in coupler's newest write time with its checkpoint (`checkpoints`)."""
+def _resume_env(case: Path, resume: bool) -> dict[str, str]:
+    """The environment that makes a coupled run start from its newest write time with its DEM checkpoint
+    (`checkpoints`; a cfdemSolverPiso run's, one its log has passed), else {}."""
     if not resume:
         return {}
-    if resume_point(case, None if builtin else solver_horizon(case)) is None:
+    if resume_point(case, solver_horizon(case)) is None:
         raise RunError(
             f"{case}: nothing to resume (no CFD write time with its DEM checkpoint {CFDEM_CHECKPOINT.name}_<t>); "
             "run without --resume"
@@ -319,7 +319,7 @@ def builtin_commands(case: Path, scene: Scene, resume: bool, n_procs: int | None
         z_split(n, plan.nz, "--np" if n_procs else "numerics.n_procs")
     except ValueError as error:
         raise RunError(str(error)) from None
-    env = {**_mpi_yield_env(n), **_resume_env(case, resume, builtin=True)}
+    env = {**_mpi_yield_env(n), **_resume_env(case, resume)}
     module = ["-m", "cfdem_collapse.coupler"] if n == 1 else ["-m", "mpi4py", "-m", "cfdem_collapse.coupler"]
     coupled = Command(
         "coupler",
@@ -349,14 +349,9 @@ def _cfd_time_dirs(case: Path) -> list[Path]:
 
 
 def archive_outputs(case: Path) -> Path:
-    """Move a previous run's outputs to archive/<UTC time>/ (never delete them)."""
-    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
-    target = CasePaths(case).archive / stamp
-    for src in [case / rel for rel in RUN_OUTPUTS] + _cfd_time_dirs(case):
-        if src.exists():
-            dst = target / src.relative_to(case)
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            src.rename(dst)
+    """Move a previous run's outputs to archive/<UTC time>/ (never delete them); returns that folder."""
+    target = archive_folder(case)
+    set_aside(case, [src for src in [case / rel for rel in RUN_OUTPUTS] + _cfd_time_dirs(case) if src.exists()], target)
     return target
 
 
@@ -552,8 +547,8 @@ def _set_aside_for_resume(case: Path, scene: Scene, engine: Engine, console: Con
     if engine is Engine.LIGGGHTS:
         restart = latest_restart(case)
         if restart is not None:
-            moved = set_aside(case, frames_after(case, restart_step(restart)))
-            console.print(f"resuming at step {restart_step(restart)} ({restart.name}); set aside: {len(moved)}")
+            moved = set_aside(case, frames_after(case, output_step(restart)))
+            console.print(f"resuming at step {output_step(restart)} ({restart.name}); set aside: {len(moved)}")
     elif engine is Engine.CFDEM:
         prepared = prepare_resume(case, scene.dt, solver_horizon(case))
         if prepared is not None:

@@ -21,7 +21,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from cfdem_collapse.case.paths import ARCHIVE, DUMP_DIR, RESTART_DIR, CasePaths, restart_step
+from cfdem_collapse.case.paths import ARCHIVE, DUMP_DIR, RESTART_DIR, CasePaths, output_step
 from cfdem_collapse.errors import DumpFormatError
 from cfdem_collapse.output.dumps import dump_files, read_file, read_frames
 from cfdem_collapse.run.runner import latest_restart
@@ -123,7 +123,7 @@ def test_resume_passes_over_a_restart_cut_while_written(packed: Path, tmp_path: 
     kill(process)
     complete = latest_restart(case)
     assert complete is not None
-    steps = [restart_step(p) for p in CasePaths(case).restarts()]
+    steps = [output_step(p) for p in CasePaths(case).restarts()]
     torn = case / RESTART_DIR / f"run.{steps[-1] + steps[1] - steps[0]}.restart"
     torn.write_bytes(complete.read_bytes()[:-100])  # the file LIGGGHTS was writing at the kill
     assert latest_restart(case) == complete
