@@ -197,6 +197,7 @@ class CfdPlan:
     checkpoint_name: str
     logs_dir: str
     packing_file: str
+    packing_checkpoint: str
     restart_dir: str
     # PISO
     n_correctors: int
@@ -290,6 +291,7 @@ def cfd_plan(scene: Scene) -> CfdPlan:
         checkpoint_name=paths.CFDEM_CHECKPOINT.name,
         logs_dir=str(paths.LOGS),
         packing_file=str(paths.PACKING),
+        packing_checkpoint=str(paths.PACKING_CHECKPOINT),
         restart_dir=str(paths.RESTART_DIR),
         n_correctors=N_CORRECTORS,
         n_non_orthogonal_correctors=N_NON_ORTHOGONAL_CORRECTORS,

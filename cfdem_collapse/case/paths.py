@@ -5,7 +5,7 @@
     run.lock            present while a `collapse run` holds the case (host, pid)
     logs/               one log per command
     DEM/                in.liggghts_init (packing), in.liggghts_run (release)
-    DEM/post/           packing.restart, restart/ (run.<step>.restart and the
+    DEM/post/           packing.restart (packing.checkpoint while it settles), restart/ (run.<step>.restart and the
                         CFDEM checkpoint liggghts.restartCFDEM), dumps/
     CFD/                OpenFOAM case (immersed scenes only)
     post/, figures/     what `collapse analyze` writes
@@ -32,6 +32,8 @@ DEM_POST = DEM / "post"
 DUMP_DIR = DEM_POST / "dumps"
 RESTART_DIR = DEM_POST / "restart"
 PACKING = DEM_POST / "packing.restart"
+#: The packing run's checkpoint while the column settles (removed once PACKING is written).
+PACKING_CHECKPOINT = DEM_POST / "packing.checkpoint"
 #: The DEM checkpoint cfdemSolverPiso writes at every CFD write time (CFD/constant/liggghtsCommands,
 #: CFDEMcoupling's writeLiggghts model); the built-in coupler writes the same file.
 CFDEM_CHECKPOINT = RESTART_DIR / "liggghts.restartCFDEM"
@@ -101,6 +103,10 @@ class CasePaths:
     @property
     def packing(self) -> Path:
         return self.root / PACKING
+
+    @property
+    def packing_checkpoint(self) -> Path:
+        return self.root / PACKING_CHECKPOINT
 
     @property
     def cfdem_checkpoint(self) -> Path:

@@ -111,6 +111,7 @@ class DemPlan:
     hertz_fraction: float
     # paths relative to DEM/ (cfdem_collapse.case.paths)
     packing_file: str
+    packing_checkpoint: str
     restart_dir: str
     restart_pattern: str
     checkpoint_file: str
@@ -189,6 +190,7 @@ def dem_plan(scene: Scene) -> DemPlan:
         rayleigh_fraction=scaling.RAYLEIGH_FRACTION,
         hertz_fraction=scaling.HERTZ_FRACTION,
         packing_file=paths.from_dem(paths.PACKING),
+        packing_checkpoint=paths.from_dem(paths.PACKING_CHECKPOINT),
         restart_dir=paths.from_dem(paths.RESTART_DIR),
         restart_pattern=paths.RESTART_PATTERN,
         checkpoint_file=paths.from_dem(paths.CFDEM_CHECKPOINT),

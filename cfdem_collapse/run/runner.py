@@ -199,11 +199,18 @@ def _liggghts_argv(n_procs: int, script: str) -> list[str]:
     return [*_mpi_launcher(n_procs), "stdbuf", "-oL", _which("liggghts", _LIGGGHTS_HINT), "-in", script]
 
 
+def _packing_pending(case: Path) -> bool:
+    """Whether the case's packing run has yet to write its restart file."""
+    return not CasePaths(case).packing.exists()
+
+
 def _packing(case: Path, scene: Scene, n_procs: int) -> list[Command]:
-    """The packing run (pour, settle, trim), unless its restart file exists."""
-    if CasePaths(case).packing.exists():
+    """The packing run (pour, settle, trim), unless its restart file exists; a killed one resumes its checkpoint."""
+    if not _packing_pending(case):
         return []
     argv = _liggghts_argv(n_procs, "in.liggghts_init")
+    if CasePaths(case).packing_checkpoint.exists():
+        argv += ["-var", "resume_packing", "1"]
     end = dem_plan(scene).packing_steps * scene.dt
     return [Command("packing", argv, CasePaths(case).dem, end, liggghts_progress(scene.dt))]
 
@@ -217,11 +224,12 @@ def _mesh(case: Path) -> list[Command]:
 
 
 def liggghts_commands(case: Path, scene: Scene, n_procs: int, resume: bool) -> list[Command]:
-    """DEM-only sequence: packing (unless done), then the release run."""
+    """DEM-only sequence: packing (unless done), then the release run (a resume stopped in the packing goes on
+    with the packing, then releases from its start)."""
     commands = _packing(case, scene, n_procs)
     dem = case / "DEM"
     run = _liggghts_argv(n_procs, "in.liggghts_run")
-    if resume:
+    if resume and not commands:
         restart = latest_restart(case)
         if restart is None:
             raise RunError(f"{case}: nothing to resume (no restart file in {RESTART_DIR}); run without --resume")
@@ -268,8 +276,9 @@ def _mpi_yield_env(n_procs: int) -> dict[str, str]:
 
 def _resume_env(case: Path, resume: bool) -> dict[str, str]:
     """The environment that makes a coupled run start from its newest write time with its DEM checkpoint
-    (`checkpoints`; a cfdemSolverPiso run's, one its log has passed), else {}."""
-    if not resume:
+    (`checkpoints`; a cfdemSolverPiso run's, one its log has passed), else {} (also where the resumed run is
+    still in its packing: the coupled run then starts from it)."""
+    if not resume or _packing_pending(case):
         return {}
     if resume_point(case, solver_horizon(case)) is None:
         raise RunError(

@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from cfdem_collapse.case.checkpoints import resume_point
-from cfdem_collapse.case.paths import MANIFEST
+from cfdem_collapse.case.paths import MANIFEST, CasePaths
 from cfdem_collapse.case.render import render_case
 from cfdem_collapse.errors import StudyError
 from cfdem_collapse.run.lock import live_holder
@@ -209,9 +209,13 @@ def claim_key(claim: dict[str, Any]) -> str:
 
 
 def resumable(case: Path) -> bool:
-    """Whether `collapse run --resume` has a checkpoint to continue from: a DEM-only run's restart, or a coupled
-    run's write time with its checkpoint (for cfdemSolverPiso one its log has passed)."""
-    return latest_restart(case) is not None or resume_point(case, solver_horizon(case)) is not None
+    """Whether `collapse run --resume` has a checkpoint to continue from: a DEM-only run's restart, a coupled
+    run's write time with its checkpoint (for cfdemSolverPiso one its log has passed), or a settling packing's."""
+    return (
+        latest_restart(case) is not None
+        or resume_point(case, solver_horizon(case)) is not None
+        or CasePaths(case).packing_checkpoint.exists()
+    )
 
 
 def member_commands(study: Path, state: MemberState, engine: str, force: bool) -> list[list[str]]:
