@@ -25,15 +25,40 @@ from cfdem_collapse.errors import MissingFileError, SceneError, toml_syntax_erro
 from cfdem_collapse.scene import scaling
 from cfdem_collapse.scene.scaling import Regime
 
-__all__ = ["Column", "Domain", "Fluid", "Numerics", "Particles", "Scene", "SceneError"]
+__all__ = ["Column", "Domain", "Fluid", "Numerics", "Particles", "Scene", "SceneError", "described"]
+
+
+def described(default: Any, *, unit: str, meaning: str, limits: str = "", source: str = "", invalid: Any = None) -> Any:
+    """A scene field with its entry in the scene-field reference (`cfdem_collapse.scene.reference`): its unit
+    (``d_p`` for multiples of the mean diameter, ``-`` for none), meaning, limits as `validate` enforces them,
+    source, and a value `validate` refuses (the reference's test sets it and expects a SceneError naming the
+    field)."""
+    return field(
+        default=default,
+        metadata={"unit": unit, "meaning": meaning, "limits": limits, "source": source, "invalid": invalid},
+    )
 
 
 @dataclass(frozen=True)
 class Column:
     """Initial column behind the gate, in particle diameters (J19 Fig. 2b)."""
 
-    l_i: float = 30.0
-    h_i: float = 30.0
+    l_i: float = described(
+        30.0,
+        unit="d_p",
+        meaning="length of the column behind the gate (along x)",
+        limits="> 0, < domain.L",
+        source="J19 sec. 3.1, Fig. 2b",
+        invalid=0.0,
+    )
+    h_i: float = described(
+        30.0,
+        unit="d_p",
+        meaning="height of the column over the base",
+        limits="> 0, <= domain.H / 2 (the pour fills 2 h_i)",
+        source="J19 sec. 3.1, Fig. 2b",
+        invalid=0.0,
+    )
 
     @property
     def aspect_ratio(self) -> float:
@@ -45,30 +70,107 @@ class Column:
 class Domain:
     """Box L x H x W in particle diameters; periodic in the width z (J19 section 3.1)."""
 
-    L: float = 150.0
-    H: float = 80.0
-    W: float = 10.0
+    L: float = described(
+        150.0,
+        unit="d_p",
+        meaning="box length along the flow x (walls at x = 0 and L)",
+        limits="> column.l_i; a whole multiple of numerics.cell_size",
+        source="J19 sec. 3.1",
+        invalid=0.0,
+    )
+    H: float = described(
+        80.0,
+        unit="d_p",
+        meaning="box height along y (gravity along -y; a wall on top)",
+        limits=">= 2 column.h_i; a whole multiple of numerics.cell_size",
+        source="J19 sec. 3.1",
+        invalid=0.0,
+    )
+    W: float = described(
+        10.0,
+        unit="d_p",
+        meaning="periodic width along z",
+        limits=">= 3 (1 + 2 sigma_d); a whole number; a whole multiple of numerics.cell_size",
+        source="J19 sec. 3.1",
+        invalid=2.0,
+    )
 
 
 @dataclass(frozen=True)
 class Particles:
     """Grains and their Hertz contact parameters (J19 section 3.1, Table 1)."""
 
-    d_p: float = 1e-3
-    sigma_d: float = 0.1
-    rho_p: float = 2650.0
-    youngs_modulus: float = 2.5e8
-    poisson_ratio: float = 0.24
-    friction: float = 0.5
-    restitution: float = 0.5
-    d_b: float = 1.0  # base-particle diameter in units of d_p
-    #: Friction while the column is poured and settles (None: `friction`); the release uses `friction`.
+    d_p: float = described(
+        1e-3, unit="m", meaning="mean grain diameter", limits="> 0", source="J19 Table 1", invalid=0.0
+    )
+    sigma_d: float = described(
+        0.1,
+        unit="-",
+        meaning="standard deviation of the Gaussian grain size over d_p; sampled at d_p (1 + k sigma_d), "
+        "k = -2..2, weighted by the normal density",
+        limits="[0, 0.4)",
+        source="J19 sec. 3.1",
+        invalid=0.4,
+    )
+    rho_p: float = described(
+        2650.0, unit="kg/m^3", meaning="grain density", limits="> 0, > fluid.rho_f", source="J19 Table 1", invalid=0.0
+    )
+    youngs_modulus: float = described(
+        2.5e8,
+        unit="Pa",
+        meaning="Young's modulus of the Hertz contact (the DEM step scales as E^-1/2)",
+        limits="> 0",
+        source="J19 Table 1; E ~ d_p, eq. 23",
+        invalid=0.0,
+    )
+    poisson_ratio: float = described(
+        0.24,
+        unit="-",
+        meaning="Poisson's ratio of the Hertz contact",
+        limits="(0, 0.5)",
+        source="J19 Table 1",
+        invalid=0.5,
+    )
+    friction: float = described(
+        0.5,
+        unit="-",
+        meaning="Coulomb friction of grain-grain and grain-wall contacts in the release",
+        limits="> 0",
+        source="J19 Table 1",
+        invalid=0.0,
+    )
+    restitution: float = described(
+        0.5, unit="-", meaning="coefficient of restitution", limits="(0, 1]", source="J19 Table 1", invalid=1.5
+    )
+    d_b: float = described(
+        1.0,
+        unit="d_p",
+        meaning="diameter of the immobile base grains (one layer, triangular close packing)",
+        limits="> 0",
+        source="J19 sec. 3.1 (a rough base)",
+        invalid=0.0,
+    )
     #: More friction packs the column looser (J19's columns average a solid fraction of 0.56, section 5).
-    friction_pour: float | None = None
-    #: Rolling resistance while the column is poured and settles (None: none; LIGGGHTS `rolling_friction cdt`,
-    #: the torque coefficientRollingFriction x |F_n| x R against the rolling): with friction_pour 1.0, 0.1 packs
-    #: the h_i = 30 d_p column at J19's 0.56, where the plain pour reaches 0.58-0.59. The release has none.
-    rolling_friction_pour: float | None = None
+    friction_pour: float | None = described(
+        None,
+        unit="-",
+        meaning="friction while the column is poured and settles (none: `friction`); the release uses "
+        "`friction`. More friction packs the column looser",
+        limits="> 0",
+        source="the packing protocol (case/render.py)",
+        invalid=0.0,
+    )
+    #: LIGGGHTS `rolling_friction cdt`: the torque coefficientRollingFriction x |F_n| x R against the rolling.
+    rolling_friction_pour: float | None = described(
+        None,
+        unit="-",
+        meaning="rolling resistance while the column is poured and settles (none: none); with friction_pour "
+        "1.0, 0.1 packs the h_i = 30 d_p column at J19's 0.56 where the plain pour reaches 0.58-0.59. The "
+        "release has none",
+        limits="> 0",
+        source="LIGGGHTS rolling_friction cdt",
+        invalid=0.0,
+    )
 
 
 #: The forms of d(alpha_f)/dt in the continuity equation (`Fluid.ddt_voidfraction`).
@@ -81,8 +183,22 @@ MODEL_TYPES = ("A", "B")
 class Fluid:
     """Ambient Newtonian fluid, and the form of its continuity equation."""
 
-    rho_f: float = 1000.0
-    mu_f: float = 1e-3
+    rho_f: float = described(
+        1000.0,
+        unit="kg/m^3",
+        meaning="fluid density",
+        limits="> 0, < particles.rho_p",
+        source="J19 Table 1",
+        invalid=0.0,
+    )
+    mu_f: float = described(
+        1e-3,
+        unit="Pa s",
+        meaning="dynamic viscosity",
+        limits="> 0",
+        source="J19 Table 1; scaled as d_p^1.5 between sizes, eq. 16",
+        invalid=0.0,
+    )
     #: d(alpha_f)/dt in the continuity equation, the words of CFDEMcoupling's ``useDDTvoidfraction``
     #: (cfdemCloud.C). ``off`` (cfdemSolverPiso's default, what a CFDEM user like J19 runs unless they
     #: set it): div(alpha_f u_f) = 0. J19 eq. (C.1b) writes d(alpha_f)/dt + div(alpha_f u_f) = 0:
@@ -92,32 +208,91 @@ class Fluid:
     #: crosses a cell face, and the jumps become pressure pulses that feed the fluid (the hard cases VL
     #: and dense gain more kinetic energy than E_0). IM at h_i = 10 d_p, E x0.01: peak E_kx^p / E_0 0.0104
     #: (off), 0.0091 (a), 0.0168 (b, with E_k^f above E_k^p from the start).
-    ddt_voidfraction: str = "off"
+    ddt_voidfraction: str = described(
+        "off",
+        unit="-",
+        meaning="d(alpha_f)/dt in the continuity equation: off (div(alpha_f u_f) = 0), a (the divergence of "
+        "the grains' volume flux) or b (the voidfraction's change over the CFD step)",
+        limits="one of a, b, off",
+        source="CFDEMcoupling cfdemCloud.C useDDTvoidfraction; J19 eq. C.1b",
+        invalid="c",
+    )
     #: couplingProperties' modelType (Zhou et al. 2010's sets I and II, as cfdemSolverPiso.C solves them).
     #: ``A`` (J19 eqs. C.1a, C.2a): the fluid has -alpha_f grad p, the grains get V_i (-grad p + div T)
     #: and the Di Felice drag with alpha_f^(2 - chi). ``B``: the fluid has -grad p, the grains get no
     #: pressure-gradient or viscous force and the drag with alpha_f^(1 - chi), DiFeliceDrag.C's drag for
     #: B, which is the exponent J19 eq. C.10 writes. Both keep Archimedes' buoyancy.
-    model_type: str = "A"
+    model_type: str = described(
+        "A",
+        unit="-",
+        meaning="CFDEMcoupling's coupling model set: A (fluid -alpha_f grad p; grains get pressure-gradient, "
+        "viscous and Di Felice drag with alpha_f^(2 - chi)) or B (fluid -grad p; drag with alpha_f^(1 - chi) only)",
+        limits="one of A, B",
+        source="couplingProperties modelType (cfdemSolverPiso.C); J19 eqs. C.1a, C.2a, C.10",
+        invalid="C",
+    )
     #: CFDEMcoupling's Archimedes force model, -rho_f V_i g on each grain. cfdemSolverPiso has no gravity in
     #: the fluid, so its p has no hydrostatic part and gradPForce carries no buoyancy: without this model
     #: the grains sink with their full weight m_i g. ``false`` is not physical; it is the force set that
     #: reproduces J19's inertial numbers (IM at h_i = 30 d_p, E x0.01: IM/FM peak E_kx^p 0.48 and arrest
-    #: at 2.45 t_I without, 0.30 and 2.78 t_I with; J19: about one half and ~2.5 t_I; README).
-    archimedes: bool = True
+    #: at 2.45 t_I without, 0.30 and 2.78 t_I with; J19: about one half and ~2.5 t_I; docs/accuracy.md).
+    archimedes: bool = described(
+        True,
+        unit="-",
+        meaning="Archimedes' buoyancy -rho_f V_i g on each grain (the fluid has no gravity, so the pressure "
+        "gives none); false is the force set that reproduces J19's inertial numbers",
+        limits="true or false",
+        source="CFDEMcoupling Archimedes.C; J19 App. C",
+        invalid="yes",
+    )
 
 
 @dataclass(frozen=True)
 class Numerics:
     """Discretisation and output. None means "derive the stable / regime default"."""
 
-    dt: float | None = None
-    cell_size: float = 2.0  # CFD cell edge in units of d_p (J19 section 3.1)
-    coupling_interval: int = 10  # DEM steps per CFD step (J19: 1e-5 s / 1e-6 s)
-    end_time: float | None = None
-    n_frames: int = 60
-    seed: int = 5489
-    n_procs: int = 1
+    dt: float | None = described(
+        None,
+        unit="s",
+        meaning="DEM time step (none: 0.7 x the limit min(0.2 T_Rayleigh, 0.2 t_Hertz) at the smallest grain "
+        "and the impact speed sqrt(2 g h_i): J19's 1e-6 s for d_p = 1 mm)",
+        limits="> 0, <= the stability limit",
+        source="scene/scaling.py dem_step_limit; J19 sec. 3.1",
+        invalid=1.0,
+    )
+    cell_size: float = described(
+        2.0,
+        unit="d_p",
+        meaning="CFD cell edge",
+        limits="> 0; domain.L, H, W whole multiples of it",
+        source="J19 sec. 3.1",
+        invalid=0.0,
+    )
+    coupling_interval: int = described(
+        10,
+        unit="DEM steps",
+        meaning="DEM steps per CFD step",
+        limits=">= 1",
+        source="J19 sec. 3.1 (1e-5 s / 1e-6 s)",
+        invalid=0,
+    )
+    end_time: float | None = described(
+        None,
+        unit="s",
+        meaning="simulated time (none: 6 t_F, 4 t_I or 1 t_V by regime)",
+        limits="> 0",
+        source="J19 Fig. 8, eqs. 10-12",
+        invalid=0.0,
+    )
+    n_frames: int = described(
+        60, unit="-", meaning="output frames (LIGGGHTS dumps and CFD write times)", limits=">= 2", invalid=1
+    )
+    seed: int = described(
+        5489, unit="-", meaning="random seed of the pour (LIGGGHTS insertion and size classes)", limits="> 0", invalid=0
+    )
+    n_procs: int = described(
+        1, unit="-", meaning="MPI ranks (LIGGGHTS' decomposition; the coupled run's ranks)", limits=">= 1", invalid=0
+    )
 
 
 #: Default end time in units of the regime's macroscopic time scale: J19 Fig. 8
@@ -130,7 +305,7 @@ END_TIME_IN_REGIME_TIME = {Regime.FREE_FALL: 6.0, Regime.INERTIAL: 4.0, Regime.V
 class Scene:
     """One immersed (or dry) granular column collapse."""
 
-    name: str = "custom"
+    name: str = described("custom", unit="-", meaning="the scene's name (case and member names)")
     column: Column = field(default_factory=Column)
     domain: Domain = field(default_factory=Domain)
     particles: Particles = field(default_factory=Particles)
@@ -420,6 +595,7 @@ def validate(scene: Scene) -> None:
     )
     _require(d.W >= 3 * (1 + 2 * p.sigma_d), "domain.W", d.W, "must hold at least 3 of the largest particles")
     _require(float(d.W).is_integer(), "domain.W", d.W, "must be a whole number of base diameters (periodic width)")
+    _require(n.cell_size > 0, "numerics.cell_size", n.cell_size, "must be > 0")
     for name in ("L", "H", "W"):
         cells = getattr(d, name) / n.cell_size
         _require(
@@ -428,7 +604,6 @@ def validate(scene: Scene) -> None:
             getattr(d, name),
             f"must be a whole multiple of numerics.cell_size = {n.cell_size!r}",
         )
-    _require(n.cell_size > 0, "numerics.cell_size", n.cell_size, "must be > 0")
     _require(n.coupling_interval >= 1, "numerics.coupling_interval", n.coupling_interval, "must be >= 1")
     _require(n.n_frames >= 2, "numerics.n_frames", n.n_frames, "must be >= 2")
     _require(n.n_procs >= 1, "numerics.n_procs", n.n_procs, "must be >= 1")
