@@ -653,6 +653,20 @@ def _run_commands(
     return manifest
 
 
+#: The share of a command's simulated span that must have passed before its ETA is shown: a rate over less is
+#: start-up (reading a restart, the first neighbour lists, numba's cache) more than the run.
+ETA_MIN_PROGRESS = 0.05
+
+
+def eta(first_t: float, t: float, end: float, elapsed: float) -> float | None:
+    """Seconds left at the mean rate since the first progress reading (`elapsed` s ago, at simulated time
+    `first_t`: a resumed run starts past 0), or None before ETA_MIN_PROGRESS of the span is done or at its end."""
+    span, done = end - first_t, t - first_t
+    if t >= end or span <= 0 or done < ETA_MIN_PROGRESS * span:
+        return None
+    return elapsed * (end - t) / done
+
+
 class _progress_bar:
     """Rich progress bar over simulated time, with ETA; plain lines every 10% when not on a terminal."""
 
@@ -667,7 +681,7 @@ class _progress_bar:
             disable=not console.is_terminal,
         )
         self.task: TaskID | None = None
-        self.start = time.perf_counter()
+        self.first: tuple[float, float] | None = None  # (simulated time, perf_counter) of the first reading
         self.last_decile = -1
 
     def __enter__(self) -> ProgressHook:
@@ -678,12 +692,14 @@ class _progress_bar:
         if self.task is None:
             self.task = self.progress.add_task(self.name, total=end, t=0.0)
         self.progress.update(self.task, completed=min(t, end), t=t)
+        if self.first is None:
+            self.first = (t, time.perf_counter())
         decile = int(10 * t / end)
         if not self.console.is_terminal and decile > self.last_decile:
             self.last_decile = decile
-            elapsed = time.perf_counter() - self.start
-            eta = f", ETA {elapsed * (end - t) / t:.0f} s" if t > 0 else ""
-            self.console.print(f"{self.name}: t = {t:.4g} / {end:.4g} s ({100 * t / end:.0f}%{eta})")
+            left = eta(self.first[0], t, end, time.perf_counter() - self.first[1])
+            shown = f", ETA {left:.0f} s" if left is not None else ""
+            self.console.print(f"{self.name}: t = {t:.4g} / {end:.4g} s ({100 * t / end:.0f}%{shown})")
 
     def __exit__(self, *exc: object) -> None:
         self.progress.__exit__(None, None, None)
