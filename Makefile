@@ -11,7 +11,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 CFDEM_APT_PACKAGES := libliggghts-dev libopenmpi-dev g++ make patch bzip2
 CFDEM_PREFIX ?= $(CURDIR)/.cfdem
 
-.PHONY: setup demo check test bench cfdem
+.PHONY: setup demo check test test-fast bench cfdem docs docs-reference
 
 # Debian solvers (and Slurm + munge for the study tests): installed only if one of them is missing;
 # checked again when this Makefile changes.
@@ -72,7 +72,26 @@ test: setup cfdem
 	CFDEM_PREFIX=$(CFDEM_PREFIX) $(VENV)/bin/python -m pytest -q -m "not liggghts_library"
 	CFDEM_PREFIX=$(CFDEM_PREFIX) $(VENV)/bin/python -m pytest -q -m liggghts_library
 
+# The pure-Python tier (scaling, scenes, rendering, readers, analysis of committed data, CLI errors): no solver
+# runs, no wheel is built (markers `solver`, `build`, `liggghts_library` in pyproject.toml).
+test-fast: $(VENV)/.installed
+	$(VENV)/bin/python -m pytest -q -m "not solver and not build and not liggghts_library"
+
 bench: setup
 	$(VENV)/bin/python benchmarks/bench_dump_reader.py
 	$(VENV)/bin/python benchmarks/bench_orchestration.py
 	OPENBLAS_NUM_THREADS=1 $(VENV)/bin/python benchmarks/bench_coupler.py
+
+# The documentation site (mkdocs.yml, docs/) into site/; --strict: a broken link, image or anchor fails it.
+$(VENV)/.docs: $(VENV)/.installed pyproject.toml
+	$(VENV)/bin/pip install -q -e '.[docs]'
+	@touch $@
+
+docs: $(VENV)/.docs
+	$(VENV)/bin/mkdocs build --strict
+
+# The generated reference pages (scene fields from the Scene definition, the CLI from the typer app);
+# tests/scene/test_reference.py fails when the committed ones differ.
+docs-reference: $(VENV)/.installed
+	$(VENV)/bin/python -m cfdem_collapse.scene.reference docs/reference/scene-fields.md
+	$(VENV)/bin/typer cfdem_collapse.cli utils docs --name collapse --title "Command line" --output docs/reference/cli.md

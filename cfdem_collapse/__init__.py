@@ -6,7 +6,10 @@ CFD-DEM engine) -> output -> analysis; study runs many cases. The public
 surface is re-exported here.
 """
 
-__version__ = "0.2.0"
+from importlib.metadata import version
+
+#: The installed distribution's version (pyproject.toml's, tagged v<version> in the repository).
+__version__ = version("cfdem_collapse")
 
 from cfdem_collapse.errors import CollapseError  # noqa: E402
 from cfdem_collapse.scene import Regime, Scene, SceneError, preset  # noqa: E402

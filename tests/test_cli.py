@@ -74,6 +74,7 @@ def test_scene_errors_carry_field_value_limit(tmp_path: Path) -> None:
         next(read_frames(tmp_path))
 
 
+@pytest.mark.solver
 def test_missing_scene_file_no_traceback(tmp_path: Path) -> None:
     result = collapse("render", "--scene", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "c"))
     assert result.returncode == 2

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import tomllib
 import zipfile
 from pathlib import Path
 
@@ -53,6 +54,7 @@ def from_install(site: Path, cwd: Path, *args: str) -> subprocess.CompletedProce
     return subprocess.run([sys.executable, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.build
 def test_wheel_holds_every_template(wheel: Path) -> None:
     names = set(zipfile.ZipFile(wheel).namelist())
     templates = [p.relative_to(TEMPLATES).as_posix() for p in TEMPLATES.rglob("*") if p.is_file()]
@@ -62,6 +64,7 @@ def test_wheel_holds_every_template(wheel: Path) -> None:
     assert "cfdem_collapse/py.typed" in names
 
 
+@pytest.mark.build
 def test_installed_wheel_renders_the_same_case(installed: Path, tmp_path: Path) -> None:
     where = from_install(installed, tmp_path, "-c", "import cfdem_collapse; print(cfdem_collapse.__file__)")
     assert where.returncode == 0, where.stderr
@@ -84,3 +87,9 @@ def test_installed_wheel_renders_the_same_case(installed: Path, tmp_path: Path) 
     assert "CFD/constant/couplingProperties" in rendered and "DEM/in.liggghts_run" in rendered
     assert rendered == files(reference)
     assert os.access(tmp_path / "IM" / "Allrun", os.X_OK)
+
+
+def test_the_package_reports_the_version_of_pyproject() -> None:
+    """`__version__` is read from the installed metadata, which pyproject.toml's version sets."""
+    pyproject = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
+    assert cfdem_collapse.__version__ == pyproject["project"]["version"]

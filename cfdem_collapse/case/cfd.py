@@ -51,7 +51,7 @@ ALPHA_MIN = 0.3
 #: models' default in CFDEMcoupling, and what the built-in coupler computes) or interpolated to its position
 #: (True: cellPoint; ErgunTestMPI's choice). Measured against the built-in coupler from the same grains:
 #: with True cfdemSolverPiso's Ksl is 0.78 of the built-in's in the column's top cells and 0.45 in the base
-#: layer's (interpolated eps and U), with False they agree to 1% (README, the built-in against cfdemSolverPiso).
+#: layer's (interpolated eps and U), with False they agree to 1% (docs/validation.md).
 FORCE_INTERPOLATION = False
 
 #: Drag handed to LIGGGHTS as K (uf - v), re-evaluated with the current v at

@@ -15,6 +15,8 @@ from cfdem_collapse.output.dumps import read_frames
 from cfdem_collapse.scene.definition import Scene
 from tests.analysis.images import count, is_blank, panels, read_png
 
+pytestmark = pytest.mark.solver
+
 
 @pytest.fixture(scope="module")
 def scene(dry_collapse: Path) -> Scene:

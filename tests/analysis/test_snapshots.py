@@ -23,6 +23,8 @@ from cfdem_collapse.scene.presets import preset
 from tests.analysis.images import count, is_blank, panels, read_png
 from tests.output.test_foam_fields import LID, pimple_case, resting_grain_dumps
 
+pytestmark = pytest.mark.solver
+
 #: Cavity: one CFD step per DEM_PER_CFD DEM steps, written every step; a dump frame at each write.
 DEM_PER_CFD, CFD_STEPS = 2500, 28
 

@@ -154,6 +154,7 @@ def case(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactor
 # --- every dictionary is valid OpenFOAM -----------------------------------------
 
 
+@pytest.mark.solver
 def test_every_rendered_dictionary_parses(case: tuple[Scene, Path, list[Path]]) -> None:
     scene, case_dir, paths = case
     cfd = case_dir / "CFD"
@@ -177,6 +178,7 @@ def test_every_rendered_dictionary_parses(case: tuple[Scene, Path, list[Path]]) 
         assert re.search(rf"object\s+{re.escape(path.name)};", out), path
 
 
+@pytest.mark.solver
 def test_scripts_are_executable_bash(case: tuple[Scene, Path, list[Path]]) -> None:
     _, case_dir, paths = case
     for name in ("Allrun", "Allrun.parallel"):
@@ -204,6 +206,7 @@ def test_scripts_are_executable_bash(case: tuple[Scene, Path, list[Path]]) -> No
 # --- time stepping ----------------------------------------------------------------
 
 
+@pytest.mark.solver
 def test_control_dict_time_stepping(case: tuple[Scene, Path, list[Path]]) -> None:
     scene, case_dir, _ = case
     cfd = case_dir / "CFD"
@@ -232,6 +235,7 @@ def test_control_dict_time_stepping(case: tuple[Scene, Path, list[Path]]) -> Non
 # --- couplingProperties -------------------------------------------------------------
 
 
+@pytest.mark.solver
 def test_coupling_properties_mandatory_keywords(case: tuple[Scene, Path, list[Path]]) -> None:
     scene, case_dir, _ = case
     cfd, file = case_dir / "CFD", "constant/couplingProperties"
@@ -267,6 +271,7 @@ def test_coupling_properties_mandatory_keywords(case: tuple[Scene, Path, list[Pa
         assert re.search(rf"^\s*{model.name}\s*// .*{re.escape(model.reason[:30])}", text, re.M), model.name
 
 
+@pytest.mark.solver
 def test_coupling_pairing_rules(case: tuple[Scene, Path, list[Path]]) -> None:
     scene, case_dir, _ = case
     cfd, file = case_dir / "CFD", "constant/couplingProperties"
@@ -299,6 +304,7 @@ def test_coupling_pairing_rules(case: tuple[Scene, Path, list[Path]]) -> None:
     assert ctx.cell_to_particle_volume >= ctx.min_cell_to_particle_volume
 
 
+@pytest.mark.solver
 def test_liggghts_commands(case: tuple[Scene, Path, list[Path]]) -> None:
     _, case_dir, _ = case
     cfd, file = case_dir / "CFD", "constant/liggghtsCommands"
@@ -315,6 +321,7 @@ def test_liggghts_commands(case: tuple[Scene, Path, list[Path]]) -> None:
         assert f"mkdir -p logs {Path(path).relative_to('..')}" in (case_dir / "Allrun.parallel").read_text()
 
 
+@pytest.mark.solver
 def test_fluid_properties(case: tuple[Scene, Path, list[Path]]) -> None:
     scene, case_dir, _ = case
     cfd = case_dir / "CFD"
@@ -331,6 +338,7 @@ def test_fluid_properties(case: tuple[Scene, Path, list[Path]]) -> None:
     assert u.split()[0] == "uniform" and vector(u.removeprefix("uniform")) == (0.0, 0.0, 0.0)
 
 
+@pytest.mark.solver
 def test_schemes_and_solution(case: tuple[Scene, Path, list[Path]]) -> None:
     _, case_dir, _ = case
     cfd = case_dir / "CFD"
@@ -346,6 +354,7 @@ def test_schemes_and_solution(case: tuple[Scene, Path, list[Path]]) -> None:
 # --- mesh and boundary conditions ------------------------------------------------------
 
 
+@pytest.mark.solver
 def test_mesh_is_the_scene_box(case: tuple[Scene, Path, list[Path]]) -> None:
     scene, case_dir, _ = case
     cfd = case_dir / "CFD"
@@ -376,6 +385,7 @@ def test_mesh_is_the_scene_box(case: tuple[Scene, Path, list[Path]]) -> None:
         assert re.search(r"type\s+cyclic;", block) and re.search(rf"neighbourPatch\s+{partner};", block)
 
 
+@pytest.mark.solver
 def test_fields_have_consistent_boundary_conditions(case: tuple[Scene, Path, list[Path]]) -> None:
     _, case_dir, _ = case
     cfd = case_dir / "CFD"
@@ -394,6 +404,7 @@ def test_fields_have_consistent_boundary_conditions(case: tuple[Scene, Path, lis
 # --- parallel decomposition ---------------------------------------------------------
 
 
+@pytest.mark.solver
 @pytest.mark.parametrize("n_procs", [1, 2, 4])
 def test_decomposition_matches_processor_grid(tmp_path: Path, n_procs: int) -> None:
     scene = presets.preset("inertial", "M", RESOLUTION).replace(numerics={"n_procs": n_procs})
@@ -444,6 +455,7 @@ def test_render_refuses_to_overwrite(tmp_path: Path) -> None:
     assert {p: p.read_text() for p in first} == snapshot  # nothing was touched
 
 
+@pytest.mark.solver
 def test_virtual_mass_scene(tmp_path: Path) -> None:
     """Light grains (added mass 0.5 rho_f / rho_p > 0.25) get virtualMassForce, with its mandatory keys."""
     scene = presets.preset("inertial", "M", RESOLUTION).replace(particles={"rho_p": 1500.0})
@@ -459,6 +471,7 @@ def test_virtual_mass_scene(tmp_path: Path) -> None:
     assert value(cfd, file, "virtualMassForceProps/splitUrelCalculation") == "true"
 
 
+@pytest.mark.solver
 @pytest.mark.parametrize("ddt", ["a", "b", "off"])
 def test_continuity_form_reaches_cfdem_and_the_builtin_coupler(ddt: str, tmp_path: Path) -> None:
     """fluid.ddt_voidfraction: the d(alpha_f)/dt of J19 eq. C.1b, as CFDEM's useDDTvoidfraction words it."""
@@ -487,6 +500,7 @@ def test_case_rendered_before_a_field_existed_is_kept_and_resumes(tmp_path: Path
         render_case(scene.replace(fluid={"ddt_voidfraction": "b"}), tmp_path)
 
 
+@pytest.mark.solver
 def test_model_type_reaches_cfdem_and_the_builtin_coupler(tmp_path: Path) -> None:
     scene = presets.preset("inertial", "M", RESOLUTION)
     assert scene.fluid is not None and scene.fluid.model_type == "A"  # J19 eqs. C.1a, C.2a
@@ -497,6 +511,7 @@ def test_model_type_reaches_cfdem_and_the_builtin_coupler(tmp_path: Path) -> Non
         scene.replace(fluid={"model_type": "Bfull"})  # the built-in coupler runs A and B only
 
 
+@pytest.mark.solver
 def test_archimedes_off_leaves_the_force_model_out_of_cfdem_and_the_builtin_coupler(tmp_path: Path) -> None:
     """fluid.archimedes false: no Archimedes in couplingProperties' forceModels nor its Props, and the plan
     (which the built-in coupler reads for its buoyancy) says the grains feel none."""
@@ -518,6 +533,7 @@ def test_unknown_continuity_form_is_refused() -> None:
         presets.preset("inertial", "M", RESOLUTION).replace(fluid={"ddt_voidfraction": "on"})
 
 
+@pytest.mark.solver
 def test_lift_scene_warns_and_runs_without_lift(tmp_path: Path) -> None:
     """Large grains in water (Re ~ 56 > 50): lift would matter, but MeiLift cannot run in cfdemSolverPiso."""
     scene = presets.preset("inertial", "L", RESOLUTION).replace(fluid=Fluid(rho_f=1000.0, mu_f=1e-3))
@@ -527,6 +543,7 @@ def test_lift_scene_warns_and_runs_without_lift(tmp_path: Path) -> None:
     assert "WARNING" in (cfd / file).read_text()
 
 
+@pytest.mark.solver
 def test_openfoam_needs_only_wm_project_dir(tmp_path: Path) -> None:
     render_cfd(presets.preset("viscous", "S", RESOLUTION), tmp_path)
     cfd = tmp_path / "CFD"
@@ -540,6 +557,7 @@ def test_openfoam_needs_only_wm_project_dir(tmp_path: Path) -> None:
     assert with_env.returncode == 0 and with_env.stdout.strip() == "cfdemSolverPiso"
 
 
+@pytest.mark.solver
 @pytest.mark.parametrize("n_procs", [1, 2])
 def test_allrun_meshes_then_refuses_to_rerun(tmp_path: Path, n_procs: int) -> None:
     """Allrun builds the mesh in a bare environment, skips a done packing and never reruns the solver."""

@@ -29,6 +29,7 @@ SOLVER = find_solver()
 #: CFDEM's tutorial, in the tree the solver was built from (None: not built here, or a user's own installation).
 TUTORIAL = SOLVER.source / "tutorials/cfdemSolverPiso/settlingTestMPI" if SOLVER and SOLVER.source else None
 pytestmark = [
+    pytest.mark.solver,
     pytest.mark.liggghts_library,
     pytest.mark.skipif(
         TUTORIAL is None or not TUTORIAL.is_dir(), reason="no CFDEMcoupling build with its tutorials (`make cfdem`)"

@@ -21,6 +21,8 @@ from cfdem_collapse.case.render import render_case
 from cfdem_collapse.scene import presets
 from tests.conftest import collapse, liggghts
 
+pytestmark = pytest.mark.solver
+
 CFD_STEPS = 150
 
 

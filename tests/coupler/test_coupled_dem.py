@@ -25,6 +25,8 @@ from cfdem_collapse.output.dumps import read_frames
 from cfdem_collapse.scene import presets
 from tests.conftest import liggghts
 
+pytestmark = pytest.mark.solver
+
 FLUID_PRESETS = [(regime, size) for regime in ("inertial", "viscous") for size in ("L", "M", "S")]
 SETTLE_STEPS = 3000
 STANDALONE_STEPS = 400

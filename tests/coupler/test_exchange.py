@@ -13,6 +13,8 @@ from cfdem_collapse.coupler.exchange import Exchange
 from cfdem_collapse.coupler.models import BoxMesh
 from cfdem_collapse.scene.scaling import G
 
+pytestmark = pytest.mark.solver
+
 MESH = BoxMesh(nx=6, ny=5, nz=4, h=2e-3)
 RHO_F, NU, ALPHA_MIN = 1000.0, 1e-6, 0.3
 

@@ -33,6 +33,8 @@ from cfdem_collapse.coupler.fluid import (
 )
 from tests.conftest import foam, foam_header
 
+pytestmark = pytest.mark.solver
+
 
 def _pimple_case(
     case: Path, shape, h, nu, dt, n_steps, n_write, bc: Boundaries, g=(0.0, 0.0, 0.0), scheme="linear", n_corr=2

@@ -27,6 +27,8 @@ from cfdem_collapse.scene import presets, scaling
 from cfdem_collapse.scene.definition import Scene
 from tests.conftest import collapse, liggghts
 
+pytestmark = pytest.mark.solver
+
 RESOLUTION = 6
 CFD_STEPS = 150
 

@@ -26,6 +26,8 @@ from cfdem_collapse.coupler.engine import OVERLAP_ENV
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Scene
 
+pytestmark = pytest.mark.solver
+
 COLLAPSE = str(Path(sys.executable).with_name("collapse"))
 CFD_STEPS = 250
 

@@ -37,7 +37,7 @@ from tests.coupler.coupled_scenes import on_ranks, settle
 #: These tests host libliggghts in the test process. It links Debian's VTK 9.1, whose symbols clash
 #: with the PyPI VTK that pyvista loads (a segfault in whichever comes second), so they run in a
 #: pytest session of their own (see the Makefile's test target).
-pytestmark = pytest.mark.liggghts_library
+pytestmark = [pytest.mark.solver, pytest.mark.liggghts_library]
 
 G = 9.81
 

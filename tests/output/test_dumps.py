@@ -31,6 +31,7 @@ def dumps(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder
 
 
+@pytest.mark.solver
 def test_one_file_and_per_frame_files_agree(dumps: Path) -> None:
     one = list(read_frames(dumps / "one_file.dump"))
     per = list(read_frames(dumps, pattern="per_frame.*.dump"))  # natural order: 200 before 1000
@@ -42,6 +43,7 @@ def test_one_file_and_per_frame_files_agree(dumps: Path) -> None:
         assert np.allclose(a.box, b.box)
 
 
+@pytest.mark.solver
 def test_values_are_free_fall(dumps: Path) -> None:
     """Grains released at rest: v_y = -g t and y drops by g t^2 / 2 (no contact in 11 ms)."""
     frames = list(read_frames(dumps / "one_file.dump"))
@@ -52,6 +54,7 @@ def test_values_are_free_fall(dumps: Path) -> None:
     assert np.allclose(drop, 0.5 * 9.81 * t**2, rtol=1e-2)
 
 
+@pytest.mark.solver
 def test_malformed_dump_is_refused(tmp_path: Path, dumps: Path) -> None:
     text = (dumps / "one_file.dump").read_text()
     bad = tmp_path / "dump.bad"

@@ -182,6 +182,7 @@ def last(case: Path) -> fluid.FoamTime:
 # --- time directories ---------------------------------------------------------
 
 
+@pytest.mark.solver
 def test_times_serial_and_decomposed(runs: dict[tuple[str, int], Path], scene: Scene) -> None:
     dt = DEM_STEPS_PER_CFD_STEP * scene.dt
     expected = [k * WRITE_EVERY * dt for k in range(N_STEPS // WRITE_EVERY + 1)]
@@ -194,6 +195,7 @@ def test_times_serial_and_decomposed(runs: dict[tuple[str, int], Path], scene: S
         assert fluid.has_fluid_output(case)
 
 
+@pytest.mark.solver
 def test_fields_and_voidfraction_of_particle_free_flow(runs: dict[tuple[str, int], Path]) -> None:
     for (fmt, n), case in runs.items():
         cfd = fluid.cfd_dir(case)
@@ -208,6 +210,7 @@ def test_fields_and_voidfraction_of_particle_free_flow(runs: dict[tuple[str, int
         assert 0 < np.abs(u).max() < LID  # the lid drives the flow; no cell outruns it
 
 
+@pytest.mark.solver
 def test_binary_and_ascii_agree(runs: dict[tuple[str, int], Path], tmp_path: Path) -> None:
     """Independent runs agree to the ASCII rounding (12 digits); the same data converted is identical."""
     ascii_case, binary_case = runs["ascii", 1], runs["binary", 1]
@@ -227,6 +230,7 @@ def test_binary_and_ascii_agree(runs: dict[tuple[str, int], Path], tmp_path: Pat
         assert np.array_equal(a[name], converted[name]), name
 
 
+@pytest.mark.solver
 def test_decomposed_equals_serial(runs: dict[tuple[str, int], Path]) -> None:
     """The same case run on 1 and on 2 ranks: same fields cell by cell, same E_k, at every time."""
     for fmt in ("ascii", "binary"):
@@ -241,6 +245,7 @@ def test_decomposed_equals_serial(runs: dict[tuple[str, int], Path]) -> None:
         assert np.allclose(es[["Ekx_f", "Eky_f"]], ed[["Ekx_f", "Eky_f"]], rtol=1e-10, atol=0)
 
 
+@pytest.mark.solver
 def test_missing_voidfraction_is_an_error(runs: dict[tuple[str, int], Path], tmp_path: Path) -> None:
     copy = tmp_path / "case"
     shutil.copytree(runs["ascii", 1], copy)
@@ -252,6 +257,7 @@ def test_missing_voidfraction_is_an_error(runs: dict[tuple[str, int], Path], tmp
 # --- mesh and energies --------------------------------------------------------
 
 
+@pytest.mark.solver
 def test_cell_volumes_match_openfoam_and_scene(runs: dict[tuple[str, int], Path], scene: Scene, tmp_path: Path) -> None:
     uniform = (scene.numerics.cell_size * scene.d_p) ** 3
     length, height, width = scene.size
@@ -267,6 +273,7 @@ def test_cell_volumes_match_openfoam_and_scene(runs: dict[tuple[str, int], Path]
     assert np.allclose(fluid.cell_volumes(copy / "CFD"), openfoam, rtol=1e-10)
 
 
+@pytest.mark.solver
 def test_cavity_energy_physics(runs: dict[tuple[str, int], Path], scene: Scene) -> None:
     """Fluid at rest at t = 0, then energy grows under the lid and stays below 1/2 rho V U_lid^2."""
     energies = fluid.fluid_energies(runs["ascii", 1])
@@ -279,6 +286,7 @@ def test_cavity_energy_physics(runs: dict[tuple[str, int], Path], scene: Scene) 
     assert (energies["Ekx_f"] + energies["Eky_f"] < bound).all()
 
 
+@pytest.mark.solver
 def test_energy_equals_independent_sum_from_foam_to_vtk(runs: dict[tuple[str, int], Path], scene: Scene) -> None:
     """E_k from the time directories = eq. 25 summed over foamToVTK's cells (pyvista's volumes, Float32 data)."""
     import pyvista
@@ -301,6 +309,7 @@ def test_energy_equals_independent_sum_from_foam_to_vtk(runs: dict[tuple[str, in
         assert math.isclose(eky, row["Eky_f"], rel_tol=1e-5, abs_tol=1e-30)
 
 
+@pytest.mark.solver
 def test_foam_to_vtk_xml_and_legacy_match_time_directories(runs: dict[tuple[str, int], Path]) -> None:
     case = runs["binary", 1]
     cfd = fluid.cfd_dir(case)
@@ -319,6 +328,7 @@ def test_foam_to_vtk_xml_and_legacy_match_time_directories(runs: dict[tuple[str,
             assert np.allclose(a[name], exact, rtol=0, atol=1e-6 * scale), name  # cell order = OpenFOAM's
 
 
+@pytest.mark.solver
 def test_couette_energy_is_analytic(rendered: Path, scene: Scene, tmp_path: Path) -> None:
     """x-periodic box under a lid: steady plane Couette flow u = U y/H, v = 0.
 
@@ -366,6 +376,7 @@ def resting_grain_dumps(folder: Path, dt: float, every: int, steps: int) -> None
     fall(folder, dt=dt, every=every, steps=steps, text="dump.*.liggghts", gravity="", vtk="")
 
 
+@pytest.mark.solver
 def test_liggghts_custom_vtk_matches_text_dump(tmp_path: Path) -> None:
     """dump custom/vtk (legacy POLYDATA, read by pyvista) and dump custom of the same free fall agree."""
     fall(
@@ -390,6 +401,7 @@ def test_liggghts_custom_vtk_matches_text_dump(tmp_path: Path) -> None:
     assert np.allclose(vtk[-1]["vy"], -9.81 * t, rtol=1e-3)  # free fall
 
 
+@pytest.mark.solver
 def test_series_gets_fluid_energies_at_frame_times(
     runs: dict[tuple[str, int], Path], scene: Scene, rendered: Path, tmp_path: Path
 ) -> None:
@@ -425,6 +437,7 @@ def test_series_gets_fluid_energies_at_frame_times(
         assert "Ekx_f" not in table and "Eky_f" not in table and len(table) == N_STEPS // WRITE_EVERY + 1
 
 
+@pytest.mark.solver
 def test_analysis_of_a_killed_run_skips_its_cut_cfd_time_and_dump(
     runs: dict[tuple[str, int], Path], scene: Scene, tmp_path: Path
 ) -> None:

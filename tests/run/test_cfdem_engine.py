@@ -23,6 +23,8 @@ from cfdem_collapse.run.cfdem_build import PREFIX_ENV, SOLVER
 from cfdem_collapse.run.solver_env import run_foam
 from cfdem_collapse.scene import presets
 
+pytestmark = pytest.mark.solver
+
 
 @pytest.fixture(autouse=True)
 def no_cfdem(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> dict[str, str]:

@@ -32,7 +32,10 @@ from cfdem_collapse.scene.definition import Scene
 from tests.conftest import COLLAPSE, collapse, interruptible, liggghts
 from tests.run.test_faults import kill
 
-pytestmark = pytest.mark.skipif(find_solver() is None, reason="CFDEMcoupling is not built here (`make cfdem`)")
+pytestmark = [
+    pytest.mark.solver,
+    pytest.mark.skipif(find_solver() is None, reason="CFDEMcoupling is not built here (`make cfdem`)"),
+]
 
 CFD_STEPS = 250
 N_FRAMES = 5
@@ -217,7 +220,7 @@ def lifted_column(folder: Path, packing: Path, engine: str) -> tuple[float, floa
 def test_lifted_column_fluid_builtin_and_cfdem(packing: Path, tmp_path: Path) -> None:
     """The same grains, moved the same way: the fluids of the two engines. Measured: here (h_i = 6 d_p) the built-in
     coupler's momentum source is 17% above cfdemSolverPiso's and its base suction 2.5% deeper; at h_i = 10 d_p 11-14%
-    and 4-12% over the first 200 steps (README, the built-in coupler against cfdemSolverPiso). The bound holds the
+    and 4-12% over the first 200 steps (docs/validation.md). The bound holds the
     two within that measured difference of their fluid discretisations (staggered against collocated cells)."""
     builtin = lifted_column(tmp_path / "builtin", packing, "builtin")
     cfdem = lifted_column(tmp_path / "cfdem", packing, "cfdem")

@@ -33,6 +33,8 @@ from cfdem_collapse.scene.definition import Scene
 from tests.conftest import COLLAPSE, collapse
 from tests.run.test_faults import kill
 
+pytestmark = pytest.mark.solver
+
 ENGINES = [
     "builtin",
     pytest.param("cfdem", marks=pytest.mark.skipif(find_solver() is None, reason="CFDEMcoupling is not built here")),

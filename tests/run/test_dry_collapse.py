@@ -24,6 +24,8 @@ from cfdem_collapse.output.dumps import read_frames
 from cfdem_collapse.output.packing_log import packed_column
 from cfdem_collapse.scene.definition import Scene
 
+pytestmark = pytest.mark.solver
+
 
 @pytest.fixture(scope="module")
 def case(dry_collapse: Path) -> Path:

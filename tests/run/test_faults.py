@@ -29,6 +29,8 @@ from cfdem_collapse.scene.definition import Scene
 from tests.conftest import COLLAPSE, collapse
 from tests.run.test_runner import copy_case, packed, tiny_scene  # noqa: F401 (packed: the fixture)
 
+pytestmark = pytest.mark.solver
+
 
 def long_scene(end_time: float = 0.3) -> Scene:
     """The tiny scene run longer (0.3 s: 5x, ~10 s of release on one core): time for kills at random moments."""

@@ -19,6 +19,8 @@ from cfdem_collapse.run import lock, runner
 from tests.conftest import COLLAPSE, collapse
 from tests.run.test_runner import tiny_scene
 
+pytestmark = pytest.mark.solver
+
 
 def wait_for(condition, process: subprocess.Popen[str], timeout: float = 300) -> None:
     """Poll `condition` until it holds; fail if the process ends first or the time runs out."""

@@ -19,6 +19,8 @@ from cfdem_collapse.study.members import apply_overrides
 from tests.conftest import COLLAPSE, collapse
 from tests.run.test_faults import kill
 
+pytestmark = pytest.mark.solver
+
 
 def _scene_file(folder: Path, name: str, **pour: float) -> Path:
     """FM at h_i = 8 d_p, 100x softer (a 10x longer step), poured with friction 1.0 and `pour`, released 0.02 s."""

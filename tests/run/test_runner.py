@@ -21,6 +21,8 @@ from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Scene
 from tests.conftest import COLLAPSE, collapse, interruptible
 
+pytestmark = pytest.mark.solver
+
 
 def tiny_scene():
     """A small, soft, short dry scene: behaviour tests, not physics (E is 100x below FM's)."""
@@ -109,6 +111,9 @@ def test_interrupt_then_resume(packed: Path, tmp_path: Path) -> None:
 
     resumed = collapse("run", str(case), "--resume")
     assert resumed.returncode == 0, resumed.stderr
+    progress = [line for line in resumed.stderr.splitlines() if line.startswith("release: t = ")]
+    assert progress and "ETA" not in progress[0], progress  # its first reading is no rate yet
+    assert "100%" in progress[-1] and "ETA" not in progress[-1], progress
     steps = [frame.step for frame in read_frames(case / DUMP_DIR)]
     scene = tiny_scene()
     assert steps[-1] == scene.n_steps - scene.n_steps % scene.output_every

@@ -12,7 +12,10 @@ from cfdem_collapse.run.cfdem_build import find_solver
 from cfdem_collapse.study.engines import TOLERANCES
 from tests.conftest import collapse
 
-pytestmark = pytest.mark.skipif(find_solver() is None, reason="CFDEMcoupling is not built here (`make cfdem`)")
+pytestmark = [
+    pytest.mark.solver,
+    pytest.mark.skipif(find_solver() is None, reason="CFDEMcoupling is not built here (`make cfdem`)"),
+]
 
 #: IM at 6 d_p, E x0.01, 0.1 s (3 inertial times t_I, 1015 CFD steps), 5 frames.
 SPEC = """\

@@ -11,6 +11,8 @@ import pytest
 
 from tests.conftest import collapse
 
+pytestmark = pytest.mark.solver
+
 SPEC = """\
 name = "regimes"
 [base]

@@ -36,6 +36,7 @@ def study(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder / "study"
 
 
+@pytest.mark.solver
 def test_dry_collapse_is_similar_across_sizes(study: Path) -> None:
     """J19 section 2.3: with St, r_rho, Re (no fluid here) and E / (rho_p g d_p) kept, the dry collapse in J19's
     units does not depend on d_p, so the three sizes differ as three seeds would: their spread over the two
@@ -50,6 +51,7 @@ def test_dry_collapse_is_similar_across_sizes(study: Path) -> None:
     assert scores.loc["top", "score"] < 2.0, scores
 
 
+@pytest.mark.solver
 def test_similarity_figures(study: Path) -> None:
     for name in ("similarity_curves", "similarity_profiles", "similarity_energies", "phase_diagram"):
         assert (study / "figures" / f"{name}.png").stat().st_size > 20_000

@@ -164,6 +164,7 @@ def test_a_study_folder_refuses_another_spec(tmp_path: Path) -> None:
         prepare(other, tmp_path / "s", expand(other))
 
 
+@pytest.mark.solver
 def test_dry_run_prints_each_members_commands_and_writes_nothing(tmp_path: Path) -> None:
     import subprocess
     import sys

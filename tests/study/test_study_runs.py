@@ -23,6 +23,8 @@ from cfdem_collapse.study.fidelity import choose, fidelity_scene
 from tests.conftest import interruptible
 from tests.study.conftest import INVALID, MINI_BASE
 
+pytestmark = pytest.mark.solver
+
 COLLAPSE = str(Path(sys.executable).with_name("collapse"))
 VALID = ["FM-r6-E2.5e6-s1", "FM-r6-E2.5e6-s2", "FM-r6-E5e6-s1", "FM-r6-E5e6-s2"]
 JOBS = str(min(2, len(os.sched_getaffinity(0))))
