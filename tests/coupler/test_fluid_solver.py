@@ -215,14 +215,17 @@ def test_darcy_implicit_exchange_periodic() -> None:
     assert np.allclose(solver.u[..., 2], 0.003, rtol=1e-10)
 
 
-def test_brinkman_channel_implicit_exchange() -> None:
-    """alpha = 0.5, Ksl dt/rho = 100 between walls y = 0, H: u = f/Ksl (1 - cosh(y'/d)/cosh(H/2d))."""
+@pytest.mark.parametrize("model_type", ["A", "B"])
+def test_brinkman_channel_implicit_exchange(model_type: str) -> None:
+    """alpha = 0.5, Ksl dt/rho = 100 between walls y = 0, H: u = f/Ksl (1 - cosh(y'/d)/cosh(H/2d)), with the
+    Brinkman layer d = sqrt(e nu rho / Ksl) of the viscous term div(e nu grad U): e = eps under model A, 1 under
+    model B (cfdemCloud.C voidfractionNuEff), a layer 1/sqrt(eps) = 1.41 times thicker."""
     shape, nu, rho, dt = (2, 40, 1), 1e-3, 1000.0, 0.01
     eps, ksl_val, fx = 0.5, 100.0 * rho / dt, 1.0e4
-    delta = np.sqrt(eps * nu * rho / ksl_val)  # Brinkman layer thickness
-    h = delta / 3.0
+    h = np.sqrt(eps * nu * rho / ksl_val) / 3.0
+    delta = np.sqrt((eps if model_type == "A" else 1.0) * nu * rho / ksl_val)  # Brinkman layer thickness
     H = shape[1] * h
-    solver = FluidSolver(shape, h, nu, rho, dt, Boundaries.channel())
+    solver = FluidSolver(shape, h, nu, rho, dt, Boundaries.channel(), model_type=model_type)
     alpha = np.full(shape, eps)
     ksl = np.full(shape, ksl_val)
     f = np.zeros(shape + (3,))

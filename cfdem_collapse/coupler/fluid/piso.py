@@ -54,13 +54,14 @@ class FluidSolver:
     shape: (nx, ny, nz) cells; h: cell edge [m]; nu: kinematic viscosity [m^2/s];
     rho: fluid density [kg/m^3]; dt: time step [s]; boundaries: `Boundaries`.
     convection: "limitedLinear" (default), "linear" or "upwind".
-    transpose: include div(eps nu dev2(T(grad U))) (explicit).
+    transpose: include div(e nu dev2(T(grad U))) (explicit; e as in the viscous term below).
     ddt_alpha: include d(eps)/dt = (alpha - alpha_old) / dt in the pressure equation (CFDEM's
     useDDTvoidfraction b); `step`'s ``ddt_eps`` gives another (``a``).
     controls: when the pressure and momentum solves stop, and the PISO correctors per step
     (`controls.SolverControls`; a case's from its system/fvSolution, `controls.from_fv_solution`).
-    model_type: couplingProperties' modelType, "A" (-eps grad p in the momentum equation) or "B"
-    (-grad p; cfdemSolverPiso.C's UEqn, pressure equation and corrector).
+    model_type: couplingProperties' modelType, "A" (-eps grad p in the momentum equation, the viscous
+    stress div(eps nu grad U)) or "B" (-grad p, div(nu grad U)): cfdemSolverPiso.C's UEqn, pressure
+    equation and corrector, with cfdemCloud.C's voidfractionNuEff (eps nu under A, nu under B).
 
     State: ``uf[c]`` face velocities (interstitial) of component c, ``p`` kinematic pressure,
     ``t`` time. ``u`` is the cell-centred (nx, ny, nz, 3) velocity for coupling.
@@ -134,6 +135,7 @@ class FluidSolver:
         ]
         self._scratch = np.zeros(N)
         self._rhs_p, self._cont, self._zero = np.zeros(N), np.zeros(N), np.zeros(N)
+        self._ones = np.ones(N)  # the viscous term's voidfraction under model B
         self._pressure = PressureSolver(N, self._grid.periodic)
         #: the first corrector's pressure of the step before last and of the last step (initial guesses)
         self._p_first: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
@@ -304,8 +306,10 @@ class FluidSolver:
         report: StepReport,
     ) -> None:
         """UEqn (cfdemSolverPiso.C) per component, solved with the old pressure: A u* = b - e grad p^n
-        (e = eps for model A, 1 for model B)."""
+        (e = eps for model A, 1 for model B); the viscous stress div(e' nu grad U), e' = eps under A, 1 under B
+        (cfdemCloud.C voidfractionNuEff)."""
         g, per = self._grid, self.per
+        viscous_alpha = alpha if self.model_type == "A" else self._ones
         for c in range(3):
             self.face_alpha(alpha, c, self._eps[c])
             if alpha_old is alpha:
@@ -323,7 +327,7 @@ class FluidSolver:
                 f_face /= self.rho
                 source += f_face
             np.multiply(self._eps[c], self.uf[c], out=self._flux[c])
-            kernels.cells_to_faces(alpha, c, per[c], self._alpha_face[c])
+            kernels.cells_to_faces(viscous_alpha, c, per[c], self._alpha_face[c])
         scheme = SCHEMES[self.convection]
         divergence = None
         if self.transpose:  # div U^n per cell (times h)
@@ -339,7 +343,7 @@ class FluidSolver:
             S.lower[...] = 0.0
             S.upper[...] = 0.0
             for d in range(3):
-                self._cv_terms(c, d, alpha, divergence)
+                self._cv_terms(c, d, viscous_alpha, divergence)
                 if d == c:  # CV faces = the cells between two c-faces: no box face
                     m = self.F[c][c]
                     first, last, kinds, ghosts = 1, m - 1, (kernels.NO_BOUNDARY,) * 2, (0.0, 0.0)
@@ -369,9 +373,10 @@ class FluidSolver:
         """(F, gamma, T) on the CV faces of component c along d (layout of `kernels.add_direction`).
 
         F: superficial flux eps U^n [m/s] (the mean of the two c-faces for d = c; interpolated along
-        c from the d-faces otherwise); gamma = eps nu / h^2 (eps of the cell for d = c, of the cell
-        edge otherwise); T = nu eps (dU_d/dx_c - 2/3 delta_cd div U^n) [m/s^2], the stress of
-        ``dev2(T(grad U))`` (0 without the transpose term).
+        c from the d-faces otherwise); gamma = e nu / h^2 with e = `alpha`, the viscous term's
+        voidfraction (eps under model A, 1 under B; of the cell for d = c, of the cell edge otherwise);
+        T = nu e (dU_d/dx_c - 2/3 delta_cd div U^n) [m/s^2], the stress of ``dev2(T(grad U))`` (0
+        without the transpose term).
         """
         F, gamma, T = self._cv[c][d]
         per, h = self.per, self.h
