@@ -22,7 +22,8 @@ from typer.core import TyperGroup
 from cfdem_collapse import __version__
 from cfdem_collapse.case.render import case_files, render_case
 from cfdem_collapse.errors import CollapseError, RunError, SceneError
-from cfdem_collapse.run.runner import Engine, choose_engine, engine_commands, load_case, run_case
+from cfdem_collapse.run.engines import Engine, choose_engine, engine_commands
+from cfdem_collapse.run.runner import load_case, run_case
 from cfdem_collapse.scene import presets, summary
 from cfdem_collapse.scene.definition import Fluid, Particles, Scene
 from cfdem_collapse.scene.presets import Size

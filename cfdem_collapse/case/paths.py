@@ -144,3 +144,19 @@ def require_folder(path: Path, option: str = "--out") -> None:
         if place.exists() and not place.is_dir():
             where = "is a file" if place == path else f"is inside the file {place}"
             raise OutputExistsError(f"{option} {path} {where}, not a folder: choose another {option}", path=place)
+
+
+def cfd_outputs(case: Path) -> list[Path]:
+    """CFD output: time directories other than 0/, and processor*/ decompositions."""
+    cfd = CasePaths(case).cfd
+    if not cfd.is_dir():
+        return []
+    out = []
+    for path in cfd.iterdir():
+        try:
+            is_time = float(path.name) > 0
+        except ValueError:
+            is_time = False
+        if path.is_dir() and (is_time or path.name.startswith("processor") or path.name == "postProcessing"):
+            out.append(path)
+    return out

@@ -34,8 +34,8 @@ from cfdem_collapse.case.checkpoints import resume_point
 from cfdem_collapse.case.paths import MANIFEST, CasePaths
 from cfdem_collapse.case.render import render_case
 from cfdem_collapse.errors import StudyError
+from cfdem_collapse.run.engines import latest_restart, solver_horizon
 from cfdem_collapse.run.lock import live_holder
-from cfdem_collapse.run.runner import latest_restart, solver_horizon
 from cfdem_collapse.study.members import Member
 from cfdem_collapse.study.spec import ENGINE_AXIS, StudySpec
 

@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from cfdem_collapse.errors import SceneError, StudyError
-from cfdem_collapse.run.runner import Engine
+from cfdem_collapse.run.engines import Engine
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import accepts, field_types, type_name
 

@@ -27,7 +27,7 @@ from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.case.paths import ARCHIVE, PACKING
 from cfdem_collapse.case.render import render_case
 from cfdem_collapse.run.cfdem_build import find_solver
-from cfdem_collapse.run.runner import solver_horizon
+from cfdem_collapse.run.engines import solver_horizon
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Scene
 from tests.conftest import COLLAPSE, collapse

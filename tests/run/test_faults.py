@@ -24,7 +24,7 @@ import pytest
 from cfdem_collapse.case.paths import ARCHIVE, DUMP_DIR, RESTART_DIR, CasePaths, output_step
 from cfdem_collapse.errors import DumpFormatError
 from cfdem_collapse.output.dumps import dump_files, read_file, read_frames
-from cfdem_collapse.run.runner import latest_restart
+from cfdem_collapse.run.engines import latest_restart
 from cfdem_collapse.scene.definition import Scene
 from tests.conftest import COLLAPSE, collapse
 from tests.run.test_runner import copy_case, packed, tiny_scene  # noqa: F401 (packed: the fixture)

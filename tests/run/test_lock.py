@@ -15,7 +15,7 @@ import pytest
 from cfdem_collapse.case.paths import CasePaths
 from cfdem_collapse.case.render import render_case
 from cfdem_collapse.errors import LockError
-from cfdem_collapse.run import lock, runner
+from cfdem_collapse.run import engines, lock, processes
 from tests.conftest import COLLAPSE, collapse
 from tests.run.test_runner import tiny_scene
 
@@ -58,9 +58,9 @@ def test_manifest_records_mpirun_where_it_launches(tmp_path: Path) -> None:
     case = tmp_path / "tiny"
     scene = tiny_scene()
     render_case(scene, case)
-    parallel = runner.engine_commands(case, scene, runner.Engine.LIGGGHTS, 2, resume=False)
-    assert runner._mpirun_version(parallel)["mpirun"].startswith("mpirun (Open MPI) 4")
-    assert runner._mpirun_version(runner.engine_commands(case, scene, runner.Engine.LIGGGHTS, 1, False)) == {}
+    parallel = engines.engine_commands(case, scene, engines.Engine.LIGGGHTS, 2, resume=False)
+    assert processes.mpirun_version(parallel)["mpirun"].startswith("mpirun (Open MPI) 4")
+    assert processes.mpirun_version(engines.engine_commands(case, scene, engines.Engine.LIGGGHTS, 1, False)) == {}
 
 
 def dead_pid() -> int:

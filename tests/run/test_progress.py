@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from cfdem_collapse.run.runner import eta
+from cfdem_collapse.run.progress import eta
 
 
 def test_the_eta_waits_for_a_rate_and_counts_from_where_a_resumed_run_started() -> None:
