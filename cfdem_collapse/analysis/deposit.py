@@ -32,6 +32,8 @@ from cfdem_collapse.analysis.series import grains
 from cfdem_collapse.output.dumps import Frame
 from cfdem_collapse.scene.definition import Scene
 
+__all__ = ["ZONE_COLOUR", "ZONE_RADII", "Deposit", "Zone", "area_fractions", "deposit", "draw", "zone_of"]
+
 #: Normalised radii rho_1, rho_2 of the zone boundaries: three zones of equal area (see the module docstring).
 ZONE_RADII = (math.sqrt(4.0 / (3.0 * math.pi)), math.sqrt(8.0 / (3.0 * math.pi)))
 

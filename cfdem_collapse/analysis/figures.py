@@ -15,6 +15,8 @@ from cfdem_collapse.files import save_figure
 from cfdem_collapse.scene.definition import Scene  # noqa: E402
 from cfdem_collapse.scene.scaling import Regime  # noqa: E402
 
+__all__ = ["TIME_LABEL", "draw"]
+
 TIME_LABEL = {Regime.FREE_FALL: "$t/t_F$", Regime.INERTIAL: "$t/t_I$", Regime.VISCOUS: "$t/t_V$"}
 
 

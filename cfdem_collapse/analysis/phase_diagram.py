@@ -28,6 +28,24 @@ from cfdem_collapse.scene import summary
 from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.scene.scaling import CASSAR, COURRECH_DU_PONT, Regime, RegimeBoundaries, classify
 
+__all__ = [
+    "GRID",
+    "MARKER_COLOUR",
+    "REGIME_COLOUR",
+    "R_RHO_RANGE",
+    "SCENE_SHAPE",
+    "ST_RANGE",
+    "TABLE1_SHAPE",
+    "Marker",
+    "axis_ranges",
+    "boundary_segments",
+    "draw",
+    "regime_map",
+    "scene_markers",
+    "shading",
+    "table1_markers",
+]
+
 #: Fill colour of each regime (light, so that the markers stand out).
 REGIME_COLOUR = {Regime.FREE_FALL: "#9ecae1", Regime.INERTIAL: "#a1d99b", Regime.VISCOUS: "#fdae6b"}
 #: Marker colour of each regime (the same hue, saturated).

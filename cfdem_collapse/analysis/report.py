@@ -6,13 +6,15 @@ from collections.abc import Callable
 from pathlib import Path
 
 from cfdem_collapse.analysis import deposit, figures, phase_diagram, snapshots
+from cfdem_collapse.analysis.fluid_energy import merge_fluid_energies
 from cfdem_collapse.analysis.series import series
 from cfdem_collapse.case.paths import CasePaths
 from cfdem_collapse.errors import MissingFileError
 from cfdem_collapse.files import replacing
 from cfdem_collapse.output.dumps import read_frames
-from cfdem_collapse.output.foam_fields import merge_fluid_energies
 from cfdem_collapse.scene.definition import Scene
+
+__all__ = ["analyze_case"]
 
 
 def analyze_case(
@@ -21,7 +23,7 @@ def analyze_case(
     """Analyse the particle dumps of a case; returns the series file and the figures.
 
     Where the case has CFD output, series.csv also gets the fluid energies
-    Ekx_f, Eky_f at the frame times (fluid.merge_fluid_energies). The figures
+    Ekx_f, Eky_f at the frame times (fluid_energy.merge_fluid_energies). The figures
     are J19's: Figs. 7-8 and the flow-depth profiles (figures.draw), the
     snapshots of Fig. 3, the deposit of Fig. 5 and the phase diagram of Fig. 1
     with this case marked (the last three, ~5 s of rendering, only with

@@ -26,6 +26,24 @@ from cfdem_collapse.output.dumps import Frame
 from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.scene.scaling import G
 
+__all__ = [
+    "FRONT_GAP",
+    "GRAIN_TYPE",
+    "PROFILE_DX",
+    "PROFILE_DY",
+    "PROFILE_WINDOW",
+    "SERIES_COLUMNS",
+    "SOLID_FRACTION_THRESHOLD",
+    "Profile",
+    "grains",
+    "kinetic_energies",
+    "masses",
+    "normalized",
+    "potential_energy",
+    "profile",
+    "series",
+]
+
 #: LIGGGHTS type of the mobile grains; type 2 is the immobile base layer.
 GRAIN_TYPE = 1
 #: Solid fraction above which a virtual cell counts as granular (J19 4.1 gives

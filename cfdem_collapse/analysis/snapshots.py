@@ -22,11 +22,11 @@ import numpy as np
 from cfdem_collapse.analysis import views
 from cfdem_collapse.analysis.series import GRAIN_TYPE, grains
 from cfdem_collapse.case.paths import CasePaths
+from cfdem_collapse.errors import FluidOutputError
 from cfdem_collapse.output.dumps import Frame, read_frames
 from cfdem_collapse.output.foam_fields import (
     TIME_MATCH_FRACTION,
     VELOCITY,
-    FluidOutputError,
     cfd_dir,
     foam_times,
     has_fluid_output,
@@ -38,6 +38,25 @@ from cfdem_collapse.scene.scaling import Regime
 
 if TYPE_CHECKING:
     import pyvista
+
+__all__ = [
+    "ARROW_CELLS",
+    "ARROW_CUTOFF",
+    "BASE_COLOUR",
+    "COLOUR_MAP",
+    "FIG3_INSTANTS",
+    "TIME_SCALE_NAME",
+    "MidPlane",
+    "Picked",
+    "Snapshot",
+    "arrow_reference",
+    "cell_centres",
+    "draw",
+    "fluid_at",
+    "mid_plane",
+    "pick_frames",
+    "snapshots",
+]
 
 #: Instants of J19 Fig. 3 in units of the regime time: (a-d) FM, (e-h) IM, (i-l) VM.
 FIG3_INSTANTS = {

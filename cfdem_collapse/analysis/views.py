@@ -22,6 +22,8 @@ from cfdem_collapse.scene.definition import Scene
 if TYPE_CHECKING:
     import pyvista
 
+__all__ = ["MARGIN", "MIN_LENGTH", "PANEL_WIDTH", "TITLE_HEIGHT", "View", "add_grains", "look", "plotter", "speed"]
+
 #: Width of one panel of a figure (pixels); the height follows the view's aspect ratio.
 PANEL_WIDTH = 1000
 #: Window height added to each panel for its title (pixels).

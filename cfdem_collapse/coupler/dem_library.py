@@ -1,110 +1,37 @@
-"""LIGGGHTS 3.8.0 (Debian's ``libliggghts.so.3``) hosted in-process through its C library API.
+"""ctypes binding to LIGGGHTS 3.8.0's C library API (Debian's ``libliggghts.so.3``): one instance per `Liggghts`.
 
-This is the DEM half of the built-in CFD-DEM coupler. It drives LIGGGHTS the way CFDEMcoupling
-does: the DEM script defines ``fix couple/cfd`` and ``fix couple/cfd/force[/implicit]``, and at
-every coupling step the host reads the particle state (x, v, radius), writes the fluid's answer
-into the per-atom arrays that ``couple/cfd/force*`` registered (``dragforce``; with
-``/implicit`` also ``Ksl`` and ``uf``), then advances the DEM by ``couplingInterval`` steps.
+`Liggghts` opens an instance, feeds it scripts and commands, runs it, and reads and writes its
+per-atom arrays (x, v, radius, ...) and the arrays that ``fix couple/cfd/force[/implicit]``
+registers (``dragforce``; with ``/implicit`` also ``Ksl`` and ``uf``): the DEM half of the
+built-in coupler, driven the way CFDEMcoupling drives LIGGGHTS.
 
-C API used (``library.h``; all symbols are exported unmangled by ``libliggghts.so.3``)::
-
-    void  lammps_open_no_mpi(int argc, char **argv, void **ptr)   # calls MPI_Init if needed
-    void  lammps_open(int argc, char **argv, MPI_Comm comm, void **ptr)  # on the ranks of comm
-    void  lammps_close(void *ptr)
-    void  lammps_file(void *ptr, const char *path)
-    char *lammps_command(void *ptr, const char *cmd)              # returns the command name, not owned
-    void *lammps_extract_global(void *ptr, const char *name)      # "dt", "natoms", "nlocal", "ntimestep"
-    void *lammps_extract_atom(void *ptr, const char *name)        # "x", "v", "f", "radius", "type", "id"
-    void *lammps_extract_fix(void *ptr, const char *id, int style, int type, int i, int j)
-
-Facts verified on this machine (LIGGGHTS 3.8.0, Debian 12; see tests/test_dem_library.py):
-
-* **Errors end the process.** ``Error::all``/``error->fix_error`` print ``ERROR: ...`` to the
-  screen/log files, call ``MPI_Finalize()`` and then C ``exit(1)``; ``Error::one`` calls
-  ``MPI_Abort``. A bad command therefore terminates the *hosting Python process* with exit status
-  1: no Python exception, no ``finally`` blocks, no Python ``atexit`` handlers (C stdio buffers
-  are flushed). The only trace is the ``ERROR:`` line in the ``-screen`` file. Hence: run the
-  coupled simulation in a child process (`run_isolated`) and let the parent report the error via
-  `screen_error`; optionally dry-run a script first the same way.
-* **The screen file is buffered and never closed** by ``lammps_close`` (serial case); `close` and
-  `flush` call C ``fflush(NULL)`` so it can be read back; ``exit(1)`` on an error flushes it too.
-* **Pass ``-screen <file>``, never ``-screen none``.** With ``none`` LIGGGHTS' ``screen`` is NULL and
-  several fixes ``fprintf(screen, ...)`` unconditionally (e.g. ``couple/cfd/force/implicit
-  CrankNicolson``), which segfaults.
-* **Relative paths** in scripts and commands (``log``, ``dump``, ``read_restart``, ``shell mkdir``)
-  are resolved against the *process* cwd. A coupled script is written to be run from ``CFD/`` (it
-  uses ``../DEM/...``), so every call that executes LIGGGHTS code (open, file, command, run, close)
-  is wrapped in ``os.chdir(cwd)`` ... ``os.chdir(back)``. This is process-global state: do not use
-  the class from several threads, and do not rely on the cwd in other threads meanwhile.
-* **Local atom order changes.** ``run N`` with ``pre yes`` (the default of the ``run`` command)
-  re-sorts atoms spatially during setup *every time*; during a run, atoms are re-sorted at the first
-  re-neighboring after every ``atom_modify sort Nfreq`` steps (default Nfreq = 1000), and lost
-  atoms are removed by moving the last atom into the hole. So arrays read before a ``run`` do not
-  match the local order after it. Within one exchange (read, then write, no ``run`` in between)
-  the order is stable, and the per-atom fix arrays (``dragforce``, ``Ksl``, ``uf`` are ``fix
-  property/atom``) are permuted together with the atoms, so values written before a run stay
-  attached to the right particle. Use `tags` to map local rows to particles.
-* **Pointers move.** Sorting (``avec->grow(0)`` when nlocal == nmax) and insertion reallocate the
-  per-atom arrays, so raw pointers are re-extracted on every call, and the accessors return copies.
-* **``x``/``v``/fix vector arrays are ``double**``** (row pointers into one contiguous
-  nmax x 3 block, ``memory->create``); scalars (``radius``, ``Ksl``) are ``double*``, ``type``/``tag``
-  are ``int*`` (tagint = int, bigint = int64 in this build). Contiguity is checked on each access.
-* **Coupling arrays and the first run.** ``dragforce``/``Ksl``/``uf`` exist (and can be read) as soon
-  as the ``couple/cfd/force*`` fix is defined, but the *first* run's init/setup re-allocates them
-  (the pointer changes) and resets them to 0: values written before the first ``run`` are lost.
-  After it they persist across ``run`` calls (``pre yes`` or ``no``) and travel with the atoms;
-  atoms created later start at 0. `set_coupling` therefore refuses to write before this wrapper
-  has issued a run: call ``run(0)`` once after the script (harmless if the script ends in ``run 0``).
-* **One instance per process is advisable.** Instances can be opened one after another (or even
-  side by side) and give correct results, but every instance after the first prints ~240
-  ``WARNING! Style collision detected!`` lines to stderr (the granular model registry is global);
-  MPI_Init happens once per process (~0.3 s), later opens cost ~0.1 s. ``MPI_Finalize`` is never
-  called by ``lammps_close``; the process still exits cleanly.
-* **On MPI ranks** (``comm``: an mpi4py communicator; ``lammps_open`` with its handle; Debian's
-  libliggghts3 links Open MPI's libmpi.so.40, and PyPI's mpi4py wheel loads the same library at run
-  time) every rank hosts its part of LIGGGHTS' own domain decomposition (the script's
-  ``processors`` grid): the per-atom arrays hold that rank's ``nlocal`` owned atoms (ghosts
-  follow them, unused here), and every command and run is collective (all ranks issue the same calls
-  in the same order). LIGGGHTS opens the ``-screen`` file on rank 0 only and leaves ``screen = NULL``
-  on the others, where ``couple/cfd/force/implicit CrankNicolson`` then segfaults in its constructor
-  (an unguarded ``fprintf(screen, ...)`` in fix_cfd_coupling_force_implicit.cpp); so ranks > 0 get a
-  screen file of their own (``<log stem>.rank<r><suffix>``), set into ``LAMMPS::screen`` (lammps.h:
-  14 class pointers, then ``MPI_Comm world``, ``FILE *infile``, ``FILE *screen``; the layout is
-  checked against the communicator's handle before anything is written).
-* **``run N pre no post no``** skips ``init()``+``setup()`` (no forced re-neighbor, no sort, no force
-  recomputation) and the timing summary. It is valid only if nothing changed since the previous
-  run (no new fix/compute/dump, no timestep change...). A trajectory in many ``pre no`` chunks is
-  bit-identical to one long run (verified with 768 colliding grains, 2000 steps, even with
-  ``atom_modify sort 1 0.0``). ``pre yes`` chunks are a different integrator: setup re-sorts and
-  re-evaluates every force with the full-step v (the loop uses the half-step v in dissipative
-  contact and Ksl forces), and costs ~1 ms per call for 2000 grains. `run` chooses ``pre yes``
-  automatically when a command or file was issued since the last run.
+Sources: LIGGGHTS' ``library.h`` / ``library.cpp`` (``lammps_open_no_mpi``, ``lammps_open``,
+``lammps_close``, ``lammps_file``, ``lammps_command``, ``lammps_extract_global``,
+``lammps_extract_atom``, ``lammps_extract_fix``), ``lammps.h`` (the ``LAMMPS`` members read on
+MPI ranks > 0) and ``fix_cfd_coupling_force_implicit.cpp`` (the coupling arrays). How LIGGGHTS
+behaves as a library (errors end the process, the working directory, atom order, ``pre no``
+runs): docs/coupler.md, "LIGGGHTS as a library". To host it without risking the caller, see
+`cfdem_collapse.coupler.isolation`.
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
-import multiprocessing
 import os
-import re
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, NamedTuple, Self, TypeVar
+from typing import Any, NamedTuple, Self
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["AtomViews", "Liggghts", "LiggghtsError", "check_script", "find_library", "run_isolated", "screen_error"]
+__all__ = ["LIBRARY_ENV", "AtomViews", "Liggghts", "LiggghtsError", "find_library", "flush_c_stdio"]
 
 #: Environment variable that overrides the library path.
 LIBRARY_ENV = "CFDEM_LIGGGHTS_LIB"
 _DEFAULT_LIBRARY = "/usr/lib/x86_64-linux-gnu/libliggghts.so.3"
-
-_ERROR_LINE = re.compile(r"^ERROR(?: on proc \d+)?: .*$", re.MULTILINE)
-
-T = TypeVar("T")
 
 
 class LiggghtsError(RuntimeError):
@@ -122,16 +49,6 @@ def find_library() -> str:
     if found is None:
         raise LiggghtsError(f"libliggghts not found: install libliggghts3 or set {LIBRARY_ENV}")
     return found
-
-
-def screen_error(screen: Path) -> str | None:
-    """The first ``ERROR: ...`` line LIGGGHTS wrote to a screen/log file, or None."""
-    try:
-        text = Path(screen).read_text(errors="replace")
-    except OSError:
-        return None
-    match = _ERROR_LINE.search(text)
-    return match.group(0) if match else None
 
 
 def flush_c_stdio() -> None:
@@ -194,10 +111,11 @@ class Liggghts:
     ----------
     cwd:
         Directory that relative paths in scripts and commands are resolved against (``CFD/`` for a
-        CFDEM-style coupled script). The process cwd is switched to it around every LIGGGHTS call.
+        CFDEM-style coupled script). The process cwd is switched to it around every LIGGGHTS call
+        (process-global state: do not use instances from several threads).
     log:
         File that receives LIGGGHTS' screen output (``-screen``): thermo, warnings and, before the
-        process dies, the ``ERROR:`` line (read it back with `screen_error`).
+        process dies, the ``ERROR:`` line (read it back with `isolation.screen_error`).
     logfile:
         LIGGGHTS ``-log`` file, or None for ``-log none`` (a script's ``log`` command still works).
     args:
@@ -210,7 +128,9 @@ class Liggghts:
 
     Array accessors return **copies** (float64 / int32) in the current **local order**; that order
     is valid until the next `run`/`command`/`file`. `set_coupling` writes in that same order.
-    Calling any LIGGGHTS method with a script error terminates the process (see the module doc).
+    Use one instance per process: later ones work but print LIGGGHTS' style-collision warnings.
+    A script error in any LIGGGHTS call ends the whole process (LIGGGHTS calls ``exit(1)``; no
+    Python exception): host it in a child process with `isolation.run_isolated`.
     """
 
     def __init__(
@@ -230,6 +150,7 @@ class Liggghts:
         self._handle: ctypes.c_void_p | None = None
         self._needs_setup = True  # a command/file since the last run -> next run must use "pre yes"
         self._has_run = False  # the first run re-creates the coupling arrays (values written before are lost)
+        # a file, never "-screen none": that leaves LIGGGHTS' screen NULL, which several fixes write to unguarded
         argv = ["liggghts", "-screen", str(self.log), "-log", "none" if self.logfile is None else str(self.logfile)]
         argv += [str(a) for a in args]
         c_argv = (ctypes.c_char_p * (len(argv) + 1))(*[a.encode() for a in argv], None)
@@ -253,7 +174,12 @@ class Liggghts:
             )
 
     def _open_rank_screen(self, comm_handle: int, path: Path) -> None:
-        """Give this rank (> 0) a screen file: LIGGGHTS left its ``screen`` NULL (see the module doc)."""
+        """Give this rank (> 0) a screen file of its own.
+
+        LIGGGHTS opens ``-screen`` on rank 0 only and leaves ``screen`` NULL elsewhere, where
+        ``couple/cfd/force/implicit`` then writes to it unguarded (a segfault). The layout of
+        ``LAMMPS`` is checked against the communicator's handle before anything is written.
+        """
         members = ctypes.cast(self._h(), ctypes.POINTER(ctypes.c_void_p))
         if members[_WORLD_MEMBER] != comm_handle:
             raise LiggghtsError("libliggghts' LAMMPS class does not have the layout of LIGGGHTS 3.8's lammps.h")
@@ -334,7 +260,7 @@ class Liggghts:
             self._command(line)
 
     def command(self, cmd: str) -> None:
-        """Execute one input line. An invalid command terminates the process (module doc)."""
+        """Execute one input line. An invalid command terminates the process (see `Liggghts`)."""
         self._needs_setup = True
         self._command(cmd)
 
@@ -385,6 +311,7 @@ class Liggghts:
         return float(self._global("dt", ctypes.c_double))
 
     # ---------------------------------------------------------------- per-atom views (private)
+    # Atom sorting and insertion reallocate the per-atom arrays: pointers are extracted on every call.
     def _rows_view(self, ptr: int | None, what: str, ncol: int = 3) -> NDArray[np.float64]:
         """A (nlocal, ncol) view on a ``double**`` whose rows are one contiguous block."""
         if not ptr:
@@ -545,83 +472,3 @@ class Liggghts:
             force += values[0] - targets[0][0]
         for (view, _, _, _), arr in zip(targets, values, strict=True):
             view[...] = arr
-
-
-# -------------------------------------------------------------------- process isolation
-def _child(func: Callable[..., T], args: tuple[Any, ...], conn: Any) -> None:
-    try:
-        result = func(*args)
-    except Exception as exc:  # noqa: BLE001 - a Python error in the child: send it back
-        conn.send((False, repr(exc)))
-        raise SystemExit(2) from None
-    conn.send((True, result))
-
-
-def run_isolated(
-    func: Callable[..., T],
-    *args: Any,
-    screens: Sequence[Path] = (),
-    timeout: float | None = None,
-) -> T:
-    """Call ``func(*args)`` in a fresh (``spawn``) child process and return its picklable result.
-
-    Use it to host LIGGGHTS safely: if LIGGGHTS exits or aborts the child on a script error, this
-    raises `LiggghtsError` carrying the ``ERROR:`` line found in ``screens`` (the ``log``/screen files
-    the child's `Liggghts` instances write) and the exit status, instead of killing the caller.
-    ``func`` must be importable (module level). ``spawn`` is used because forking a process in
-    which MPI is initialised is unsafe with Open MPI.
-    """
-    ctx = multiprocessing.get_context("spawn")
-    parent, child = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_child, args=(func, args, child))
-    proc.start()
-    child.close()
-    try:
-        got: tuple[bool, Any] | None = None
-        if parent.poll(timeout):
-            try:
-                got = parent.recv()
-            except EOFError:
-                got = None  # the child died without sending (LIGGGHTS exit/abort, crash)
-        proc.join(None if got is not None else 5 if timeout is not None else None)
-        if proc.is_alive():
-            proc.kill()
-            proc.join()
-            raise LiggghtsError(f"hosted LIGGGHTS did not finish within {timeout} s")
-    finally:
-        parent.close()
-    if got is not None and got[0]:
-        return got[1]
-    message = next((m for m in (screen_error(s) for s in screens) if m), None)
-    if got is not None:
-        raise LiggghtsError(f"hosted run raised {got[1]}")
-    raise LiggghtsError(
-        f"hosted LIGGGHTS ended the process (exit status {proc.exitcode}): {message or 'no ERROR line'}"
-    )
-
-
-def _execute_script(cwd: str, log: str, script: str, run0: bool) -> int:
-    with Liggghts(Path(cwd), Path(log)) as lmp:
-        lmp.file(script)
-        if run0:
-            lmp.run(0)
-        return lmp.n_atoms
-
-
-def check_script(script: Path | str, cwd: Path, log: Path, *, run0: bool = True, timeout: float | None = 300) -> int:
-    """Dry-run an input script in a child process (`run_isolated`); return its atom count.
-
-    ``run0`` adds a ``run 0`` (init + setup: catches errors that only show up there, e.g. a missing
-    ``atom_modify map`` for couple/cfd). Raises `LiggghtsError` with LIGGGHTS' ``ERROR:`` line if the
-    script would have terminated the host. Note that the script really executes (``shell``, ``write_*``
-    and ``log`` commands touch files relative to ``cwd``).
-    """
-    return run_isolated(
-        _execute_script,
-        str(Path(cwd).resolve()),
-        str(Path(log).resolve()),
-        str(script),
-        run0,
-        screens=[Path(log)],
-        timeout=timeout,
-    )

@@ -15,6 +15,23 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+__all__ = [
+    "DIVIDED_POINTS",
+    "INNER_SHELL",
+    "OUTER_SHELL",
+    "BoxMesh",
+    "ParticleCells",
+    "cell_average",
+    "cell_sum",
+    "centre",
+    "difelice_coefficient",
+    "difelice_scalar",
+    "divided",
+    "divided_cells",
+    "divided_marker_cells",
+    "voidfraction",
+]
+
 #: Sub-sphere radii of the `divided` model, as fractions of R: the centre plus two
 #: shells of 14 points at the centroid radii of three equal-volume parts (dividedVoidFraction.C).
 _R1, _R2 = (1 / 29) ** (1 / 3), (15 / 29) ** (1 / 3)

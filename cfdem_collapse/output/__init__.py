@@ -1,5 +1,5 @@
 """Output: readers of what a run wrote (LIGGGHTS dumps, OpenFOAM fields, VTK) into arrays and tables.
 
 dumps (LIGGGHTS text dumps), foam_fields (OpenFOAM time directories, foamToVTK,
-LIGGGHTS VTK; fluid kinetic energies).
+LIGGGHTS VTK).
 """

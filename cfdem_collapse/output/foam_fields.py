@@ -1,4 +1,4 @@
-"""Fluid output of a case: OpenFOAM fields, foamToVTK and LIGGGHTS VTK files, and the fluid kinetic energies.
+"""Fluid output of a case: OpenFOAM fields, foamToVTK and LIGGGHTS VTK files.
 
 Readers, and the library each one rests on:
 
@@ -23,39 +23,55 @@ Readers, and the library each one rests on:
   ``.vtk`` from ``foamToVTK -legacy``) and LIGGGHTS ``dump custom/vtk`` files
   (legacy POLYDATA, which meshio cannot read): pyvista, imported on first use.
 
-Energies: the partial fluid kinetic energies of J19 eq. 25,
-E_kx^f = 1/2 sum_c V_c alpha_f rho_f u_f^2 and likewise E_ky^f with v_f,
-per CFD time directory (:func:`fluid_energies`), and matched to the particle
-frame times for post/series.csv (:func:`merge_fluid_energies`).
+CFD times are matched to particle frame times by :func:`match_times`. The
+fluid kinetic energies computed from these fields are in
+cfdem_collapse.analysis.fluid_energy.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import re
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 from foamlib import FoamFieldFile, FoamFile
 
 from cfdem_collapse.errors import FluidOutputError
 from cfdem_collapse.output.dumps import Frame, dump_files
-from cfdem_collapse.scene.definition import Scene
 
 if TYPE_CHECKING:  # pyvista is heavy to import: only the VTK readers import it, at call time
     import pyvista
 
-#: Fields whose internal values the energies need.
+__all__ = [
+    "TIME_MATCH_FRACTION",
+    "VELOCITY",
+    "VOIDFRACTION",
+    "FoamTime",
+    "cell_volumes",
+    "cfd_dir",
+    "foam_times",
+    "foam_vtk_series",
+    "has_fluid_output",
+    "match_times",
+    "polymesh_cell_volumes",
+    "processor_dirs",
+    "read_field",
+    "read_fields",
+    "read_foam_vtk",
+    "read_internal_field",
+    "read_particle_vtk",
+    "read_particle_vtk_frames",
+    "vtk_cell_fields",
+]
+
+#: Names of the fluid velocity and voidfraction fields (as cfdemSolverPiso writes them).
 VELOCITY = "U"
 VOIDFRACTION = "voidfraction"
-#: Columns of :func:`fluid_energies`, and those merged into post/series.csv.
-ENERGY_COLUMNS = ["t", "Ekx_f", "Eky_f"]
 #: A particle frame and a CFD time directory are the same instant when their
 #: times differ by less than this fraction of the DEM step: CFD times are whole
 #: multiples of the coupling interval (cfdem_collapse.case.cfd.cfd_plan), written with 12
@@ -128,6 +144,25 @@ def foam_times(cfd: Path, field: str = VELOCITY) -> list[FoamTime]:
                 raise FluidOutputError(f"{cfd}: time {name} has {field} in processor0 but not in {missing}")
             times.append(FoamTime(value, name, True))
     return sorted(times, key=lambda t: t.time)
+
+
+def has_fluid_output(case: Path | str) -> bool:
+    """True if the case has CFD output: a time after the start holding U (0/ alone is only the initial state)."""
+    try:
+        cfd = cfd_dir(case)
+    except FluidOutputError:
+        return False
+    return any(t.time > 0 for t in foam_times(cfd))
+
+
+def match_times(frame_times: np.ndarray, cfd_times: np.ndarray, tolerance: float) -> np.ndarray:
+    """Index into cfd_times of the time nearest each frame time, -1 where none lies within `tolerance`."""
+    frame_times, cfd_times = np.asarray(frame_times, float), np.asarray(cfd_times, float)
+    if len(cfd_times) == 0:
+        return np.full(len(frame_times), -1)
+    distance = np.abs(frame_times[:, None] - cfd_times[None, :])  # frames x CFD times: both a few hundred
+    nearest = np.argmin(distance, axis=1)
+    return np.where(distance[np.arange(len(frame_times)), nearest] <= tolerance, nearest, -1)
 
 
 # --- mesh ---------------------------------------------------------------------
@@ -308,112 +343,6 @@ def read_field(cfd: Path, name: str, time: FoamTime) -> np.ndarray:
 def read_fields(cfd: Path, time: FoamTime, names: Iterable[str] = ("U", "p", VOIDFRACTION)) -> dict[str, np.ndarray]:
     """Several fields at one time (see :func:`read_field`)."""
     return {name: read_field(cfd, name, time) for name in names}
-
-
-# --- energies -----------------------------------------------------------------
-
-
-def kinetic_energies(u: np.ndarray, alpha: np.ndarray, volumes: np.ndarray, rho_f: float) -> tuple[float, float]:
-    """Partial fluid kinetic energies (J) of J19 eq. 25.
-
-    E_kx^f = 1/2 sum_c V_c alpha_f,c rho_f u_f,c^2   (25a)
-    E_ky^f = 1/2 sum_c V_c alpha_f,c rho_f v_f,c^2   (25b)
-
-    u: (n_cells, 3) interstitial fluid velocity U (m/s), alpha: voidfraction
-    alpha_f (-), volumes: cell volumes V_c (m^3; J19 writes the uniform V_fc
-    outside the sum), rho_f: fluid density (kg/m^3).
-    """
-    weight = 0.5 * rho_f * volumes * alpha
-    return float(np.sum(weight * u[:, 0] ** 2)), float(np.sum(weight * u[:, 1] ** 2))
-
-
-def _scene_of(case: Path) -> Scene | None:
-    for folder in (case, case.parent):
-        if (folder / "scene.toml").is_file():
-            return Scene.load(folder / "scene.toml")
-    return None
-
-
-def fluid_energies(
-    case: Path | str, rho_f: float | None = None, on_torn: Callable[[str], None] | None = None
-) -> pd.DataFrame:
-    """E_kx^f, E_ky^f (eq. 25) at every CFD time holding U: a DataFrame of ENERGY_COLUMNS.
-
-    `case` is a case folder (with CFD/ and scene.toml) or an OpenFOAM case;
-    rho_f defaults to the scene's fluid density. t is the CFD time, which
-    starts at 0 at the release (the coupled run starts the CFD clock there).
-    voidfraction is read at the same time; a time that has U but no
-    voidfraction is an error (cfdemSolverPiso writes both), not alpha_f = 1.
-    Empty (no rows) if the case has no time holding U. With `on_torn`, a last
-    time whose files are incomplete (a run killed, or still running, while it
-    wrote them) is left out and `on_torn` told why; without it, it is an error.
-    """
-    case = Path(case)
-    cfd = cfd_dir(case)
-    if rho_f is None:
-        scene = _scene_of(case)
-        if scene is None or scene.fluid is None:
-            raise FluidOutputError(f"{case}: no scene.toml with a fluid; pass rho_f")
-        rho_f = scene.fluid.rho_f
-    volumes: dict[bool, np.ndarray] = {}
-    rows = []
-    times = foam_times(cfd)
-    for time in times:
-        if time.decomposed not in volumes:
-            volumes[time.decomposed] = cell_volumes(cfd, time.decomposed)
-        try:
-            u = read_field(cfd, VELOCITY, time)
-            try:
-                alpha = read_field(cfd, VOIDFRACTION, time)
-            except FileNotFoundError:
-                raise FluidOutputError(f"{cfd}: time {time.name} has U but no voidfraction") from None
-        except FluidOutputError as error:
-            if on_torn is None or time is not times[-1]:
-                raise
-            on_torn(f"skipped the incomplete CFD time {time.name}: {error}")
-            continue
-        rows.append((time.time, *kinetic_energies(u, alpha, volumes[time.decomposed], rho_f)))
-    return pd.DataFrame(rows, columns=ENERGY_COLUMNS)
-
-
-def has_fluid_output(case: Path | str) -> bool:
-    """True if the case has CFD output: a time after the start holding U (0/ alone is only the initial state)."""
-    try:
-        cfd = cfd_dir(case)
-    except FluidOutputError:
-        return False
-    return any(t.time > 0 for t in foam_times(cfd))
-
-
-def match_times(frame_times: np.ndarray, cfd_times: np.ndarray, tolerance: float) -> np.ndarray:
-    """Index into cfd_times of the time nearest each frame time, -1 where none lies within `tolerance`."""
-    frame_times, cfd_times = np.asarray(frame_times, float), np.asarray(cfd_times, float)
-    if len(cfd_times) == 0:
-        return np.full(len(frame_times), -1)
-    distance = np.abs(frame_times[:, None] - cfd_times[None, :])  # frames x CFD times: both a few hundred
-    nearest = np.argmin(distance, axis=1)
-    return np.where(distance[np.arange(len(frame_times)), nearest] <= tolerance, nearest, -1)
-
-
-def merge_fluid_energies(
-    table: pd.DataFrame, case: Path | str, scene: Scene, on_torn: Callable[[str], None] | None = None
-) -> pd.DataFrame:
-    """`table` (a particle series with column t) with Ekx_f, Eky_f added, one value per frame time.
-
-    Each frame takes the CFD time directory within TIME_MATCH_FRACTION DEM
-    steps of its time (NaN if there is none). Without CFD output (no CFD/, or
-    nothing written after 0/: see has_fluid_output) the table is returned
-    unchanged, without the columns. `on_torn`: see fluid_energies.
-    """
-    if scene.fluid is None or not has_fluid_output(case):
-        return table
-    energies = fluid_energies(case, scene.fluid.rho_f, on_torn)
-    index = match_times(table["t"].to_numpy(), energies["t"].to_numpy(), TIME_MATCH_FRACTION * scene.dt)
-    out = table.copy()
-    for column in ENERGY_COLUMNS[1:]:
-        values = energies[column].to_numpy()
-        out[column] = np.where(index >= 0, values[np.maximum(index, 0)], math.nan)
-    return out
 
 
 # --- foamToVTK output ---------------------------------------------------------

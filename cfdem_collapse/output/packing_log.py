@@ -15,6 +15,8 @@ from pathlib import Path
 
 from cfdem_collapse.case.paths import CasePaths
 
+__all__ = ["PackedColumn", "packed_column"]
+
 _TRIMMED = re.compile(r"^TRIMMED n_column=(\d+) phi=(\S+) phi_core=(\S+)", re.MULTILINE)
 
 

@@ -65,7 +65,7 @@ def member_metrics(series: pd.DataFrame, scene: Scene) -> dict[str, float]:
         "t_95": travel_time(norm["t"].to_numpy(), norm["x_f"].to_numpy()),
     }
     peaks = {"Ekx_p": norm["Ekx_p"], "Eky_p": norm["Eky_p"]}
-    for column in ("Ekx_f", "Eky_f"):  # present where the case has CFD output (foam_fields.merge_fluid_energies)
+    for column in ("Ekx_f", "Eky_f"):  # where the case has CFD output (fluid_energy.merge_fluid_energies)
         if column in series:
             peaks[column] = series[column] / series["E0"]
     for name, values in peaks.items():

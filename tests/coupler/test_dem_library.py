@@ -1,4 +1,4 @@
-"""The in-process LIGGGHTS host (cfdem_collapse.coupler.dem_library) against Debian's real libliggghts.so.3.
+"""The in-process LIGGGHTS host (cfdem_collapse.coupler.dem_library, .isolation) against Debian's real libliggghts.so.3.
 
 Each test plays the CFD side of a CFDEM coupling by hand: read x/v/radius/tags, write dragforce
 (and Ksl, uf for couple/cfd/force/implicit) in the same local order, advance N DEM steps, repeat.
@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cfdem_collapse.coupler.dem_library import Liggghts, LiggghtsError, check_script, screen_error
+from cfdem_collapse.coupler.dem_library import Liggghts, LiggghtsError
+from cfdem_collapse.coupler.isolation import check_script, screen_error
 
 #: These tests host libliggghts in the test process. It links Debian's VTK 9.1, whose symbols clash
 #: with the PyPI VTK that pyvista loads (a segfault in whichever comes second), so they run in a

@@ -23,6 +23,7 @@ import pandas as pd
 import pytest
 from foamlib import FoamFieldFile, FoamFile
 
+from cfdem_collapse.analysis import fluid_energy
 from cfdem_collapse.analysis.report import analyze_case
 from cfdem_collapse.case.paths import DUMP_DIR
 from cfdem_collapse.case.render import render_case
@@ -240,7 +241,7 @@ def test_decomposed_equals_serial(runs: dict[tuple[str, int], Path]) -> None:
         for ts, td in zip(fluid.foam_times(cfd_s), fluid.foam_times(cfd_d), strict=True):
             us, ud = fluid.read_field(cfd_s, "U", ts), fluid.read_field(cfd_d, "U", td)
             assert np.allclose(us, ud, rtol=0, atol=1e-9 * LID)
-        es, ed = fluid.fluid_energies(serial), fluid.fluid_energies(decomposed)
+        es, ed = fluid_energy.fluid_energies(serial), fluid_energy.fluid_energies(decomposed)
         assert np.allclose(es["t"], ed["t"], rtol=1e-12)
         assert np.allclose(es[["Ekx_f", "Eky_f"]], ed[["Ekx_f", "Eky_f"]], rtol=1e-10, atol=0)
 
@@ -251,7 +252,7 @@ def test_missing_voidfraction_is_an_error(runs: dict[tuple[str, int], Path], tmp
     shutil.copytree(runs["ascii", 1], copy)
     (copy / "CFD" / last(copy).name / "voidfraction").unlink()
     with pytest.raises(fluid.FluidOutputError, match="no voidfraction"):
-        fluid.fluid_energies(copy)
+        fluid_energy.fluid_energies(copy)
 
 
 # --- mesh and energies --------------------------------------------------------
@@ -276,8 +277,8 @@ def test_cell_volumes_match_openfoam_and_scene(runs: dict[tuple[str, int], Path]
 @pytest.mark.solver
 def test_cavity_energy_physics(runs: dict[tuple[str, int], Path], scene: Scene) -> None:
     """Fluid at rest at t = 0, then energy grows under the lid and stays below 1/2 rho V U_lid^2."""
-    energies = fluid.fluid_energies(runs["ascii", 1])
-    assert list(energies.columns) == fluid.ENERGY_COLUMNS
+    energies = fluid_energy.fluid_energies(runs["ascii", 1])
+    assert list(energies.columns) == fluid_energy.ENERGY_COLUMNS
     assert energies.loc[0, "t"] == 0 and energies.loc[0, "Ekx_f"] == energies.loc[0, "Eky_f"] == 0
     assert (np.diff(energies["Ekx_f"]) > 0).all() and (np.diff(energies["Eky_f"]) > 0).all()
     assert (energies["Ekx_f"] > energies["Eky_f"]).iloc[1:].all()  # the lid drives x; v comes from the walls
@@ -294,7 +295,7 @@ def test_energy_equals_independent_sum_from_foam_to_vtk(runs: dict[tuple[str, in
     case = runs["ascii", 1]
     cfd = fluid.cfd_dir(case)
     foam(cfd, "foamToVTK")  # XML: VTK/CFD_<index>.vtm + CFD_<index>/internal.vtu (v1912 default)
-    energies = fluid.fluid_energies(case)
+    energies = fluid_energy.fluid_energies(case)
     series = fluid.foam_vtk_series(cfd / "VTK")
     assert np.allclose([t for t, _ in series], energies["t"], rtol=1e-12)
     assert scene.fluid is not None
@@ -340,7 +341,7 @@ def test_couette_energy_is_analytic(rendered: Path, scene: Scene, tmp_path: Path
     of 0.1 s damp it by e^-32.
     """
     case = pimple_case(rendered, tmp_path / "couette", dt=0.1, n_steps=100, write_every=100, periodic_x=True, nu=1e-4)
-    energies = fluid.fluid_energies(case)
+    energies = fluid_energy.fluid_energies(case)
     nx, ny, nz = 15, 8, 5
     assert scene.fluid is not None
     cell = (scene.numerics.cell_size * scene.d_p) ** 3
@@ -415,7 +416,7 @@ def test_series_gets_fluid_energies_at_frame_times(
         shutil.copytree(dumps, case / DUMP_DIR)
         series_file, _ = analyze_case(case, pictures=False)
         table = pd.read_csv(series_file)
-        energies = fluid.fluid_energies(case)
+        energies = fluid_energy.fluid_energies(case)
         assert len(table) == len(energies) == N_STEPS // WRITE_EVERY + 1
         assert np.allclose(table["t"], energies["t"], rtol=1e-9, atol=0)
         assert np.allclose(table[["Ekx_f", "Eky_f"]], energies[["Ekx_f", "Eky_f"]], rtol=1e-12, atol=0)
@@ -454,7 +455,7 @@ def test_analysis_of_a_killed_run_skips_its_cut_cfd_time_and_dump(
     dump = sorted((case / DUMP_DIR).glob("dump*"), key=lambda p: int(p.name.split(".")[1]))[-1]
     dump.write_bytes(dump.read_bytes()[:-7])
     with pytest.raises(fluid.FluidOutputError, match="incomplete"):
-        fluid.fluid_energies(case)
+        fluid_energy.fluid_energies(case)
     notes: list[str] = []
     start = perf_counter()
     table = pd.read_csv(analyze_case(case, pictures=False, notify=notes.append)[0])
