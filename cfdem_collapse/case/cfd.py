@@ -30,7 +30,7 @@ from cfdem_collapse.case import paths
 from cfdem_collapse.case.templates import TEMPLATE_DIR, render, template_vars, write_files
 from cfdem_collapse.errors import CfdCaseError
 from cfdem_collapse.scene import physics, scaling
-from cfdem_collapse.scene.definition import Scene
+from cfdem_collapse.scene.definition import ContinuityForm, ModelType, Scene
 
 __all__ = ["CfdCaseError", "CfdPlan", "cfd_files", "cfd_plan", "render_cfd"]
 
@@ -177,11 +177,11 @@ class CfdPlan:
     nu: float
     g: tuple[float, float, float]
     # coupling
-    model_type: str
+    model_type: ModelType
     force_models: tuple[physics.Model, ...]
     force_model_names: tuple[str, ...]
     alpha_min: float
-    ddt_voidfraction: str
+    ddt_voidfraction: ContinuityForm
     interpolation: bool
     implicit_force: bool
     dem_force_fix: str

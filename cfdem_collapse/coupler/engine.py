@@ -61,11 +61,12 @@ from cfdem_collapse.case import checkpoints, paths
 from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.coupler.dem_library import Liggghts
 from cfdem_collapse.coupler.exchange import Exchange
-from cfdem_collapse.coupler.fluid import Boundaries, FluidSolver, StepReport
+from cfdem_collapse.coupler.fluid import FluidSolver, StepReport
 from cfdem_collapse.coupler.fluid.controls import from_fv_solution
 from cfdem_collapse.coupler.models import BoxMesh
 from cfdem_collapse.coupler.precompile import compile_kernels
-from cfdem_collapse.scene.definition import Scene
+from cfdem_collapse.coupler.settings import CouplingSettings
+from cfdem_collapse.scene.definition import ContinuityForm, ModelType, Scene
 
 #: Where the fluid is solved on several ranks (default first): "root" (rank 0, which broadcasts u,
 #: grad p, div tau; the other ranks wait, yielding their core) or "replicated" (every rank, the same
@@ -146,46 +147,40 @@ def grid(values: np.ndarray, mesh: BoxMesh) -> np.ndarray:
 
 
 class Coupler:
-    """Couples a FluidSolver and the particles of a hosted LIGGGHTS (fluid density rho_f, viscosity nu).
+    """Couples a FluidSolver and the particles of a hosted LIGGGHTS, with the `CouplingSettings` both share.
 
-    ``comm``: the mpi4py communicator LIGGGHTS runs on (None: one process). ``fluid_on_root``: only
-    rank 0 solves the fluid (``fluid`` is None on the others) and broadcasts its fields; else every
-    rank solves the same fluid from the same (summed) cell arrays. ``ddt_voidfraction``: the
-    continuity equation's d(alpha_f)/dt, couplingProperties' useDDTvoidfraction: ``a`` (div j_s,
-    given to the fluid step here), else whatever the FluidSolver was built with (``b``: its
-    ``ddt_alpha``; ``off``). ``model_type``: couplingProperties' modelType, that of the FluidSolver.
-    ``buoyancy``: Archimedes' force on the grains (the Archimedes force model). ``overlap``: the
-    fluid step (and the fields of t_k+1 the next exchange reads) runs on a thread of its own while
-    LIGGGHTS runs the interval (the module docstring); `close` (or ``with``) ends that thread.
+    ``settings``: the fluid, alphaMin, the model type (the FluidSolver's must be the same), the continuity
+    form (``a``: d(alpha_f)/dt = div j_s, given to the fluid step here; ``b`` and ``off``: what the
+    FluidSolver was built with, see `FluidSolver.from_settings`) and the buoyancy. ``comm``: the mpi4py
+    communicator LIGGGHTS runs on (None: one process). ``fluid_on_root``: only rank 0 solves the fluid
+    (``fluid`` is None on the others) and broadcasts its fields; else every rank solves the same fluid
+    from the same (summed) cell arrays. ``overlap``: the fluid step (and the fields of t_k+1 the next
+    exchange reads) runs on a thread of its own while LIGGGHTS runs the interval (the module docstring);
+    `close` (or ``with``) ends that thread.
     """
 
     def __init__(
         self,
         fluid: FluidSolver | None,
         mesh: BoxMesh,
-        rho_f: float,
-        nu: float,
-        alpha_min: float,
+        settings: CouplingSettings,
+        *,
         comm: Any = None,
         fluid_on_root: bool = False,
-        ddt_voidfraction: str = "off",
-        model_type: str = "A",
-        buoyancy: bool = True,
-        *,
         overlap: bool = False,
     ) -> None:
-        if fluid is not None and fluid.model_type != model_type:
-            raise ValueError(f"model_type={model_type!r}: the fluid solver runs model {fluid.model_type}")
-        self.fluid, self.mesh = fluid, mesh
+        if fluid is not None and fluid.model_type != settings.model_type:
+            raise ValueError(f"model_type={settings.model_type!r}: the fluid solver runs model {fluid.model_type}")
+        self.fluid, self.mesh, self.settings = fluid, mesh, settings
         #: the grains feel grad p and div tau (model A); under B they are not computed
-        self.stress_forces = model_type == "A"
-        self.solid_flux_source = ddt_voidfraction == "a"
+        self.stress_forces = settings.model_type is ModelType.A
+        self.solid_flux_source = settings.continuity is ContinuityForm.A
         self.comm = comm if comm is not None and comm.size > 1 else None
         self.broadcast = self.comm is not None and fluid_on_root
         rank = 0 if self.comm is None else self.comm.rank
         if (fluid is None) != (self.broadcast and rank > 0):
             raise ValueError(f"rank {rank}: the fluid solver is {'missing' if fluid is None else 'not expected'}")
-        self.exchange = Exchange(mesh, rho_f, nu, alpha_min, self.comm, model_type, buoyancy)
+        self.exchange = Exchange(mesh, settings, self.comm)
         self.fields = np.zeros((3, mesh.n_cells, 3))  # u, grad p, div tau of t_k at the cells
         self.last_report: StepReport | None = None
         self.times = StepTimes(overlap=overlap)
@@ -330,32 +325,12 @@ def run(case: Path) -> None:
     overlap = os.environ.get(OVERLAP_ENV, OVERLAP_MODES[0])
     if overlap not in OVERLAP_MODES:
         raise SystemExit(f"{OVERLAP_ENV} = {overlap!r}: choose one of {'|'.join(OVERLAP_MODES)}")
+    settings = CouplingSettings.from_plan(ctx)
     fluid = None
     if rank0 or not on_root:
-        fluid = FluidSolver(
-            (mesh.nx, mesh.ny, mesh.nz),
-            mesh.h,
-            ctx.nu,
-            ctx.rho_f,
-            ctx.dt,
-            Boundaries.scene_box(),
-            ddt_alpha=ctx.ddt_voidfraction == "b",  # couplingProperties' useDDTvoidfraction
-            controls=from_fv_solution(paths.CasePaths(case).cfd / "system" / "fvSolution"),  # as cfdemSolverPiso
-            model_type=ctx.model_type,
-        )
-    coupler = Coupler(
-        fluid,
-        mesh,
-        ctx.rho_f,
-        ctx.nu,
-        ctx.alpha_min,
-        comm,
-        on_root,
-        ctx.ddt_voidfraction,
-        ctx.model_type,
-        buoyancy="Archimedes" in ctx.force_model_names,  # the couplingProperties' force models
-        overlap=overlap == "on",
-    )
+        controls = from_fv_solution(paths.CasePaths(case).cfd / "system" / "fvSolution")  # as cfdemSolverPiso
+        fluid = FluidSolver.from_settings((mesh.nx, mesh.ny, mesh.nz), mesh.h, settings, controls=controls)
+    coupler = Coupler(fluid, mesh, settings, comm=comm, fluid_on_root=on_root, overlap=overlap == "on")
     start = 0
     if os.environ.get(paths.RESUME_ENV) == "1":
         point = checkpoints.resume_point(case)  # every rank, before rank 0 moves anything

@@ -41,8 +41,19 @@ import numpy as np
 
 from cfdem_collapse.coupler.dem_library import AtomViews
 from cfdem_collapse.coupler.models import DIVIDED_POINTS, BoxMesh, difelice_scalar, divided_marker_cells
-from cfdem_collapse.scene.definition import MODEL_TYPES
+from cfdem_collapse.coupler.settings import CouplingSettings
+from cfdem_collapse.scene.definition import ModelType
 from cfdem_collapse.scene.scaling import G
+
+__all__ = [
+    "GROWTH",
+    "Exchange",
+    "deposit_solid",
+    "distinct_cells",
+    "drag_and_deposit",
+    "finish_cell_fields",
+    "voidfraction_of",
+]
 
 #: Spare capacity of the per-particle scratch when it grows (atoms migrate between ranks).
 GROWTH = 1.25
@@ -164,28 +175,18 @@ def finish_cell_fields(ksum, kv, vv, cell_volume, ksl_cell, us_k, js):
 class Exchange:
     """The exchange of one rank, with its buffers (cell arrays in blockMesh order, x fastest).
 
-    ``model_type``: couplingProperties' modelType, "A" or "B" (see the module docstring); ``buoyancy``:
-    whether the grains get Archimedes' force (the Archimedes force model in couplingProperties).
-    ``comm`` (mpi4py communicator, or None for one process): the cell sums are added over its ranks,
-    so every rank ends with the same eps, K_sl and Us_K. ``eps`` alternates between two buffers, so
+    ``settings``: the fluid (rho_f, nu), alphaMin, couplingProperties' modelType (see the module docstring)
+    and whether the grains get Archimedes' force (`CouplingSettings`). ``comm`` (mpi4py communicator, or
+    None for one process): the cell sums are added over its ranks, so every rank ends with the same eps,
+    K_sl and Us_K. ``eps`` alternates between two buffers, so
     the previous step's voidfraction stays valid for the fluid's alpha_old.
     """
 
-    def __init__(
-        self,
-        mesh: BoxMesh,
-        rho_f: float,
-        nu: float,
-        alpha_min: float,
-        comm: Any = None,
-        model_type: str = "A",
-        buoyancy: bool = True,
-    ) -> None:
-        if model_type not in MODEL_TYPES:
-            raise ValueError(f"model_type={model_type!r}: not one of {', '.join(MODEL_TYPES)}")
-        self.mesh, self.rho_f, self.nu, self.alpha_min = mesh, rho_f, nu, alpha_min
-        self.model_b = model_type == "B"
-        self.buoyancy = buoyancy
+    def __init__(self, mesh: BoxMesh, settings: CouplingSettings, comm: Any = None) -> None:
+        self.mesh, self.settings = mesh, settings
+        self.rho_f, self.nu, self.alpha_min = settings.rho_f, settings.nu, settings.alpha_min
+        self.model_b = settings.model_type is ModelType.B
+        self.buoyancy = settings.buoyancy
         self.comm = comm if comm is not None and comm.size > 1 else None
         n = mesh.n_cells
         self.solid = np.zeros(n)

@@ -18,8 +18,9 @@ import time
 import numpy as np
 
 from cfdem_collapse.coupler.exchange import Exchange
-from cfdem_collapse.coupler.fluid import Boundaries, FluidSolver
+from cfdem_collapse.coupler.fluid import FluidSolver
 from cfdem_collapse.coupler.models import BoxMesh
+from cfdem_collapse.coupler.settings import CouplingSettings
 
 __all__ = ["compile_kernels", "main"]
 
@@ -32,8 +33,9 @@ DT, NU, RHO = 1e-5, 1e-6, 1000.0  #: s, m^2/s, kg/m^3
 def compile_kernels() -> float:
     """Call every kernel of the coupler once (compiling or loading each); returns the wall time [s]."""
     start = time.perf_counter()
-    Exchange(BoxMesh(*SHAPE, CELL), RHO, NU, alpha_min=0.3)
-    fluid = FluidSolver(SHAPE, CELL, NU, RHO, DT, Boundaries.scene_box(), ddt_alpha=False)
+    settings = CouplingSettings(rho_f=RHO, nu=NU, dt=DT, alpha_min=0.3)
+    Exchange(BoxMesh(*SHAPE, CELL), settings)
+    fluid = FluidSolver.from_settings(SHAPE, CELL, settings)
     alpha = np.ones(SHAPE)
     alpha[: SHAPE[0] // 2, : SHAPE[1] // 2] = 0.45  # a packed column in one corner
     us = np.zeros((*SHAPE, 3))

@@ -16,6 +16,7 @@ import tomllib
 import types
 import typing
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +26,10 @@ from cfdem_collapse.errors import MissingFileError, SceneError, toml_syntax_erro
 from cfdem_collapse.scene import scaling
 from cfdem_collapse.scene.scaling import Regime
 
-__all__ = ["Column", "Domain", "Fluid", "Numerics", "Particles", "Scene", "SceneError", "described"]
+__all__ = [
+    "Column", "ContinuityForm", "Domain", "Fluid", "ModelType", "Numerics", "Particles", "Scene", "SceneError",
+    "described",
+]  # fmt: skip
 
 
 def described(default: Any, *, unit: str, meaning: str, limits: str = "", source: str = "", invalid: Any = None) -> Any:
@@ -173,10 +177,24 @@ class Particles:
     )
 
 
-#: The forms of d(alpha_f)/dt in the continuity equation (`Fluid.ddt_voidfraction`).
-DDT_VOIDFRACTION = ("a", "b", "off")
-#: The coupling model sets of cfdemSolverPiso (`Fluid.model_type`).
-MODEL_TYPES = ("A", "B")
+class ContinuityForm(StrEnum):
+    """The forms of d(alpha_f)/dt in the continuity equation (`Fluid.ddt_voidfraction`), in the words of
+    CFDEMcoupling's useDDTvoidfraction (cfdemCloud.C)."""
+
+    A = "a"
+    B = "b"
+    OFF = "off"
+
+
+class ModelType(StrEnum):
+    """The coupling model sets of cfdemSolverPiso (`Fluid.model_type`, couplingProperties' modelType)."""
+
+    A = "A"
+    B = "B"
+
+
+#: The Fluid fields that take one of a set of words: their choices, and CFDEMcoupling's name for them.
+_CHOICES = {"ddt_voidfraction": (ContinuityForm, "useDDTvoidfraction"), "model_type": (ModelType, "modelType")}
 
 
 @dataclass(frozen=True)
@@ -208,8 +226,8 @@ class Fluid:
     #: crosses a cell face, and the jumps become pressure pulses that feed the fluid (the hard cases VL
     #: and dense gain more kinetic energy than E_0). IM at h_i = 10 d_p, E x0.01: peak E_kx^p / E_0 0.0104
     #: (off), 0.0091 (a), 0.0168 (b, with E_k^f above E_k^p from the start).
-    ddt_voidfraction: str = described(
-        "off",
+    ddt_voidfraction: ContinuityForm = described(
+        ContinuityForm.OFF,
         unit="-",
         meaning="d(alpha_f)/dt in the continuity equation: off (div(alpha_f u_f) = 0), a (the divergence of "
         "the grains' volume flux) or b (the voidfraction's change over the CFD step)",
@@ -222,8 +240,8 @@ class Fluid:
     #: and the Di Felice drag with alpha_f^(2 - chi). ``B``: the fluid has -grad p, the grains get no
     #: pressure-gradient or viscous force and the drag with alpha_f^(1 - chi), DiFeliceDrag.C's drag for
     #: B, which is the exponent J19 eq. C.10 writes. Both keep Archimedes' buoyancy.
-    model_type: str = described(
-        "A",
+    model_type: ModelType = described(
+        ModelType.A,
         unit="-",
         meaning="CFDEMcoupling's coupling model set: A (fluid -alpha_f grad p; grains get pressure-gradient, "
         "viscous and Di Felice drag with alpha_f^(2 - chi)) or B (fluid -grad p; drag with alpha_f^(1 - chi) only)",
@@ -245,6 +263,19 @@ class Fluid:
         source="CFDEMcoupling Archimedes.C; J19 App. C",
         invalid="yes",
     )
+
+    def __post_init__(self) -> None:
+        """The words of TOML (or of a caller) as their enums; SceneError for a word that is not one."""
+        for name, (kind, cfdem_name) in _CHOICES.items():
+            value = getattr(self, name)
+            try:
+                object.__setattr__(self, name, kind(value))
+            except ValueError:
+                limit = f"must be one of {', '.join(kind)} (CFDEMcoupling's {cfdem_name})"
+                field_name = f"fluid.{name}"
+                raise SceneError(
+                    f"{field_name} = {value!r}: {limit}", field=field_name, value=value, limit=limit
+                ) from None
 
 
 @dataclass(frozen=True)
@@ -571,18 +602,6 @@ def validate(scene: Scene) -> None:
             "fluid.rho_f",
             fluid.rho_f,
             f"must be < particles.rho_p = {p.rho_p!r} (grains must sink)",
-        )
-        _require(
-            fluid.ddt_voidfraction in DDT_VOIDFRACTION,
-            "fluid.ddt_voidfraction",
-            fluid.ddt_voidfraction,
-            f"must be one of {', '.join(DDT_VOIDFRACTION)} (CFDEMcoupling's useDDTvoidfraction)",
-        )
-        _require(
-            fluid.model_type in MODEL_TYPES,
-            "fluid.model_type",
-            fluid.model_type,
-            f"must be one of {', '.join(MODEL_TYPES)} (CFDEMcoupling's modelType)",
         )
     # The column, and the pour that builds it, must fit inside the box.
     _require(c.l_i < d.L, "column.l_i", c.l_i, f"must be < domain.L = {d.L!r} (column longer than the box)")

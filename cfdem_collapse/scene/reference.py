@@ -13,6 +13,7 @@ import dataclasses
 import sys
 import typing
 from dataclasses import dataclass
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
@@ -54,9 +55,10 @@ def _entry(name: str, kind: Any, spec: dataclasses.Field[Any]) -> FieldEntry:
     if "unit" not in meta:
         raise TypeError(f"scene field {name} has no reference entry: declare it with definition.described()")
     optional = type(None) in typing.get_args(kind)
+    shown = "str" if isinstance(kind, type) and issubclass(kind, Enum) else type_name(kind)  # TOML has words
     return FieldEntry(
         name=name,
-        type=type_name(kind) + (" (optional)" if optional else ""),
+        type=shown + (" (optional)" if optional else ""),
         unit=meta["unit"],
         default=spec.default,
         limits=meta["limits"],

@@ -20,8 +20,9 @@ import numpy as np
 from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.coupler.dem_library import Liggghts
 from cfdem_collapse.coupler.engine import Coupler, z_split
-from cfdem_collapse.coupler.fluid import Boundaries, FluidSolver
+from cfdem_collapse.coupler.fluid import FluidSolver
 from cfdem_collapse.coupler.models import BoxMesh
+from cfdem_collapse.coupler.settings import CouplingSettings
 from cfdem_collapse.run.solver_env import mpi_env
 from cfdem_collapse.scene.definition import Scene
 from tests.conftest import granular_box, hertz
@@ -89,8 +90,9 @@ def settle(
         script.write_text(sphere_script(box, (box[0] / 2, 0.045, box[2] / 2), d, rho_p, dt_dem, interval))
     if comm is not None:
         comm.Barrier()
-    fluid = FluidSolver((mesh.nx, mesh.ny, mesh.nz), mesh.h, nu, rho_f, dt_dem * interval, Boundaries.scene_box())
-    coupler = Coupler(fluid, mesh, rho_f, nu, alpha_min=0.3, comm=comm, buoyancy=buoyancy)
+    settings = CouplingSettings(rho_f=rho_f, nu=nu, dt=dt_dem * interval, alpha_min=0.3, buoyancy=buoyancy)
+    fluid = FluidSolver.from_settings((mesh.nx, mesh.ny, mesh.nz), mesh.h, settings)
+    coupler = Coupler(fluid, mesh, settings, comm=comm)
     times, vy = [0.0], [0.0]
     with Liggghts(cwd=folder, log=folder / "screen.log", comm=comm) as dem:
         dem.file(script)
@@ -107,10 +109,9 @@ def gated_bed(case: Path, n_steps: int = 100, comm: Any = None) -> dict[str, flo
     scene = Scene.load(case / "scene.toml")
     ctx = cfd_plan(scene)
     mesh = BoxMesh(ctx.nx, ctx.ny, ctx.nz, ctx.cell_size)
-    fluid = FluidSolver(
-        (mesh.nx, mesh.ny, mesh.nz), mesh.h, ctx.nu, ctx.rho_f, ctx.dt, Boundaries.scene_box(), ddt_alpha=False
-    )
-    coupler = Coupler(fluid, mesh, ctx.rho_f, ctx.nu, ctx.alpha_min, comm=comm)
+    settings = CouplingSettings.from_plan(ctx)
+    fluid = FluidSolver.from_settings((mesh.nx, mesh.ny, mesh.nz), mesh.h, settings)
+    coupler = Coupler(fluid, mesh, settings, comm=comm)
     processors = None if comm is None else z_split(comm.size, mesh.nz)
     log = case / f"screen{'' if comm is None else comm.size}.log"
     with Liggghts(cwd=case / "CFD", log=log, comm=comm) as dem:

@@ -11,6 +11,7 @@ from cfdem_collapse.coupler import models
 from cfdem_collapse.coupler.dem_library import AtomViews
 from cfdem_collapse.coupler.exchange import Exchange
 from cfdem_collapse.coupler.models import BoxMesh
+from cfdem_collapse.coupler.settings import CouplingSettings
 from cfdem_collapse.scene.scaling import G
 
 pytestmark = pytest.mark.solver
@@ -39,7 +40,10 @@ def test_exchange_matches_the_reference_models(model_type: str, buoyancy: bool) 
     rng = np.random.default_rng(1)
     grains = atoms(300, rng)
     u, grad_p, div_tau = (rng.normal(0, s, (MESH.n_cells, 3)) for s in (0.05, 10.0, 3.0))
-    exchange = Exchange(MESH, RHO_F, NU, ALPHA_MIN, model_type=model_type, buoyancy=buoyancy)
+    settings = CouplingSettings(
+        rho_f=RHO_F, nu=NU, dt=1e-5, alpha_min=ALPHA_MIN, model_type=model_type, buoyancy=buoyancy
+    )
+    exchange = Exchange(MESH, settings)
     exchange.compute(grains, u, grad_p, div_tau)
 
     cells = models.divided(grains.x, grains.radius, MESH)
@@ -66,7 +70,7 @@ def test_exchange_matches_the_reference_models(model_type: str, buoyancy: bool) 
 
 def test_exchange_keeps_the_previous_voidfraction_and_grows_its_scratch() -> None:
     rng = np.random.default_rng(2)
-    exchange = Exchange(MESH, RHO_F, NU, ALPHA_MIN)
+    exchange = Exchange(MESH, CouplingSettings(rho_f=RHO_F, nu=NU, dt=1e-5, alpha_min=ALPHA_MIN))
     zero = np.zeros((MESH.n_cells, 3))
     first = atoms(10, rng)
     exchange.compute(first, zero, zero, zero)

@@ -27,6 +27,7 @@ from cfdem_collapse.coupler.dem_library import Liggghts
 from cfdem_collapse.coupler.engine import Coupler
 from cfdem_collapse.coupler.fluid import Boundaries, FluidSolver
 from cfdem_collapse.coupler.models import BoxMesh
+from cfdem_collapse.coupler.settings import CouplingSettings
 from cfdem_collapse.output.foam_fields import foam_times, read_field
 from cfdem_collapse.run.cfdem_build import find_solver
 from cfdem_collapse.run.solver_env import foam_env
@@ -216,17 +217,12 @@ def coupled_bed(folder: Path, u_of_t, t_end: float, frozen: bool, model_type: st
     script = folder / ("in.frozen" if frozen else "in.free")
     script.write_text(bed_run_script("bed.restart", frozen))
     mesh = BED_MESH
-    fluid = FluidSolver(
-        (mesh.nx, mesh.ny, mesh.nz),
-        mesh.h,
-        BED_NU,
-        BED_RHO_F,
-        BED_DT * BED_INTERVAL,
-        Boundaries.bed_inflow(u_of_t(0.0), periodic_x=True),
-        ddt_alpha=False,
-        model_type=model_type,
+    settings = CouplingSettings(
+        rho_f=BED_RHO_F, nu=BED_NU, dt=BED_DT * BED_INTERVAL, alpha_min=0.1, model_type=model_type
     )
-    coupler = Coupler(fluid, mesh, BED_RHO_F, BED_NU, alpha_min=0.1, model_type=model_type)
+    inflow = Boundaries.bed_inflow(u_of_t(0.0), periodic_x=True)
+    fluid = FluidSolver.from_settings((mesh.nx, mesh.ny, mesh.nz), mesh.h, settings, boundaries=inflow)
+    coupler = Coupler(fluid, mesh, settings)
     with Liggghts(cwd=folder, log=folder / f"screen_{script.name}.log") as dem:
         dem.file(script)
         dem.run(0)

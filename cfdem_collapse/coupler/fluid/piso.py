@@ -5,17 +5,21 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from cfdem_collapse.scene.definition import MODEL_TYPES
+from cfdem_collapse.scene.definition import ContinuityForm, ModelType
 
 from . import grid, kernels, openfoam
 from .boundaries import Boundaries, Inlet, Outlet, Wall
 from .controls import TIGHT, SolverControls
 from .pressure import PressureSolver
+
+if TYPE_CHECKING:
+    from cfdem_collapse.coupler.settings import CouplingSettings
 
 #: Convection schemes by name (fvSchemes div(phi,U)).
 SCHEMES = {"linear": kernels.LINEAR, "upwind": kernels.UPWIND, "limitedLinear": kernels.LIMITED_LINEAR}
@@ -80,13 +84,11 @@ class FluidSolver:
         transpose: bool = True,
         ddt_alpha: bool = True,
         controls: SolverControls = TIGHT,
-        model_type: str = "A",
+        model_type: ModelType | str = ModelType.A,
     ) -> None:
         if convection not in SCHEMES:
             raise ValueError(f"convection={convection!r}: not one of {sorted(SCHEMES)}")
-        if model_type not in MODEL_TYPES:
-            raise ValueError(f"model_type={model_type!r}: not one of {', '.join(MODEL_TYPES)}")
-        self.model_type = model_type
+        self.model_type = ModelType(model_type)  # ValueError for a word that is not a model type
         self.N: tuple[int, int, int] = tuple(int(n) for n in shape)  # type: ignore[assignment]
         if len(self.N) != 3 or min(self.N) < 1:
             raise ValueError(f"shape={shape}: must be three positive cell counts")
@@ -164,6 +166,30 @@ class FluidSolver:
                 div = np.diff(np.concatenate([wall, 0.5 * (f[1:] + f[:-1]), wall]), axis=0)
             out += np.moveaxis(div, 0, d) / self.h
         return out
+
+    @classmethod
+    def from_settings(
+        cls,
+        shape: tuple[int, int, int],
+        h: float,
+        settings: CouplingSettings,
+        *,
+        boundaries: Boundaries | None = None,
+        controls: SolverControls | None = None,
+    ) -> FluidSolver:
+        """The coupled fluid of `settings` (nu, rho_f, the CFD step, the model type; ``ddt_alpha`` for the
+        continuity form ``b``) in the scene's box (`Boundaries.scene_box`) unless `boundaries` says otherwise."""
+        return cls(
+            shape,
+            h,
+            settings.nu,
+            settings.rho_f,
+            settings.dt,
+            boundaries or Boundaries.scene_box(),
+            ddt_alpha=settings.continuity is ContinuityForm.B,  # couplingProperties' useDDTvoidfraction
+            controls=controls or TIGHT,
+            model_type=settings.model_type,
+        )
 
     def _grid_info(self) -> kernels.GridInfo:
         inlet_alpha, outlet_p = np.ones((3, 2)), np.zeros((3, 2))
