@@ -60,10 +60,12 @@ demo: setup
 			$$( [ -f $$case/manifest.json ] && echo --resume ); fi; \
 		$(VENV)/bin/collapse analyze $$case; done
 
-# Lint, format and types: what CI checks before the tests (configuration in pyproject.toml).
+# Lint, format, spelling and types: what CI checks before the tests (configuration in pyproject.toml); the
+# same hooks run on commit after `.venv/bin/pre-commit install` (.pre-commit-config.yaml).
 check: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/typos .
 	$(VENV)/bin/mypy
 
 # Two sessions: tests that host libliggghts in-process (it links Debian's VTK 9.1) never share a

@@ -80,7 +80,7 @@ def cfdem_ms(case: Path, cfd_steps: int) -> dict[str, float]:
 
 
 def main() -> None:
-    args = [a for a in sys.argv[1:]]
+    args = sys.argv[1:]
     cfd_steps = int(args[0]) if args else 200
     resolutions = [int(a) for a in args[1:]] or [10, 20]
     if find_solver() is None:

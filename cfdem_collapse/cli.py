@@ -65,6 +65,8 @@ app.add_typer(study_app, name="study")
 
 
 class OutputFormat(StrEnum):
+    """`collapse scale --format`: a table or a JSON list."""
+
     TABLE = "table"
     JSON = "json"
 

@@ -20,16 +20,28 @@ __all__ = ["TIME_LABEL", "draw"]
 TIME_LABEL = {Regime.FREE_FALL: "$t/t_F$", Regime.INERTIAL: "$t/t_I$", Regime.VISCOUS: "$t/t_V$"}
 
 
-def _with_inset(main_x, main_y, inset_x, inset_y, xlabel, ylabel, inset_ylabel, title, path: Path) -> Path:
+def _with_inset(
+    series: pd.DataFrame,
+    norm: pd.DataFrame,
+    column: str,
+    *,
+    reference: tuple[str, float],
+    tlabel: str,
+    title: str,
+    path: Path,
+) -> Path:
+    """(q - q_0) / q_0 of `column` over the regime time, and q - q_0 (m) over t (s) in an inset; `reference`
+    names q_0 and gives its value (l_i for x_f, h_i for y_t)."""
+    name, origin = reference
     fig, ax = plt.subplots(figsize=(5, 3.6), constrained_layout=True)
-    ax.plot(main_x, main_y, "k-")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
+    ax.plot(norm["t"], norm[column], "k-")
+    ax.set_xlabel(tlabel)
+    ax.set_ylabel(f"$({column} - {name})/{name}$")
     ax.set_title(title, fontsize=9)
     inset = ax.inset_axes((0.58, 0.14, 0.38, 0.36))
-    inset.plot(inset_x, inset_y, "k-", lw=0.8)
+    inset.plot(series["t"], series[column] - origin, "k-", lw=0.8)
     inset.set_xlabel("t (s)", fontsize=7)
-    inset.set_ylabel(inset_ylabel, fontsize=7)
+    inset.set_ylabel(f"${column} - {name}$ (m)", fontsize=7)
     inset.tick_params(labelsize=6)
     save_figure(fig, path)
     plt.close(fig)
@@ -42,29 +54,10 @@ def draw(series: pd.DataFrame, profiles: pd.DataFrame, scene: Scene, out_dir: Pa
     norm = normalized(series, scene)
     tlabel = TIME_LABEL[scene.regime]
     title = f"{scene.name}: h_i = {scene.column.h_i:g} d_p, d_p = {scene.d_p * 1e3:g} mm"
+    labels = {"tlabel": tlabel, "title": title}
     paths = [
-        _with_inset(
-            norm["t"],
-            norm["x_f"],
-            series["t"],
-            series["x_f"] - scene.l_i,
-            tlabel,
-            "$(x_f - l_i)/l_i$",
-            "$x_f - l_i$ (m)",
-            title,
-            out_dir / "front_position.png",
-        ),
-        _with_inset(
-            norm["t"],
-            norm["y_t"],
-            series["t"],
-            series["y_t"] - scene.h_i,
-            tlabel,
-            "$(y_t - h_i)/h_i$",
-            "$y_t - h_i$ (m)",
-            title,
-            out_dir / "top_height.png",
-        ),
+        _with_inset(series, norm, "x_f", reference=("l_i", scene.l_i), path=out_dir / "front_position.png", **labels),
+        _with_inset(series, norm, "y_t", reference=("h_i", scene.h_i), path=out_dir / "top_height.png", **labels),
     ]
 
     fig, ax = plt.subplots(figsize=(5, 3.6), constrained_layout=True)

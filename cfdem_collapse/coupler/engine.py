@@ -378,6 +378,7 @@ def run(case: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
+    """`python -m cfdem_collapse.coupler CASE` (under mpirun for several ranks): `run` the case."""
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 1:
         raise SystemExit("usage: [mpirun -np N] python -m [mpi4py -m] cfdem_collapse.coupler CASE")

@@ -47,6 +47,7 @@ def compile_kernels() -> float:
 
 
 def main() -> None:
+    """`python -m cfdem_collapse.coupler.precompile`: `compile_kernels`, and say how long it took."""
     print(f"built-in coupler's kernels compiled or loaded from numba's cache in {compile_kernels():.1f} s")
 
 

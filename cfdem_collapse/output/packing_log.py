@@ -22,6 +22,8 @@ _TRIMMED = re.compile(r"^TRIMMED n_column=(\d+) phi=(\S+) phi_core=(\S+)", re.MU
 
 @dataclass(frozen=True)
 class PackedColumn:
+    """The packing log's TRIMMED line: grains in the column, its bulk solid fraction and that 2 d_p inside its faces."""
+
     grains: int
     phi: float
     phi_core: float

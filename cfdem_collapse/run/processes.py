@@ -188,4 +188,5 @@ def mpirun_version(commands: list[Command]) -> dict[str, str]:
 
 
 def tail(log: Path, n: int = TAIL_LINES) -> str:
+    """The last `n` lines of a log (shown with a failed command's error)."""
     return "".join(log.read_text(errors="replace").splitlines(keepends=True)[-n:])

@@ -50,6 +50,7 @@ MIN_RESOLUTION = 4
 
 
 def parse_regime(name: str) -> Regime:
+    """The Regime of a name (free-fall, inertial, viscous); SceneError naming the choices otherwise."""
     try:
         return Regime(name)
     except ValueError:
@@ -60,6 +61,7 @@ def parse_regime(name: str) -> Regime:
 
 
 def parse_size(name: str) -> Size:
+    """The Size of a name (L, M, S); SceneError naming the choices otherwise."""
     try:
         return Size(name)
     except ValueError:

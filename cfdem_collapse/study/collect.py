@@ -47,6 +47,7 @@ def _costs(manifest: dict[str, Any], member: Member) -> dict[str, Any]:
 
 
 def read_series(study: Path, member: Member) -> pd.DataFrame:
+    """A member's post/series.csv."""
     return pd.read_csv(member_dir(study, member.id) / SERIES)
 
 

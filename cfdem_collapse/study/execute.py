@@ -310,6 +310,7 @@ def run_study(
 
 
 def spec_hint(path: Path) -> str:
+    """The arguments of `collapse study run` that continue the study in `path`."""
     return f"{path / SPEC} --out {path}"
 
 

@@ -84,6 +84,7 @@ def accuracy_cost(table: pd.DataFrame, tolerance: float, path: Path) -> Path:
 
 
 def draw(study: Path, states: list[MemberState], reference: str | None, table: pd.DataFrame) -> list[Path]:
+    """figures/curves.png, cost.png and, with a reference, accuracy_cost.png and phase_diagram.png."""
     out = study / "figures"
     out.mkdir(exist_ok=True)
     paths = [curves(study, states, reference, out / "curves.png"), cost(table, out / "cost.png")]

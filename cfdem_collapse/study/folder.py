@@ -46,6 +46,8 @@ _PROGRESS = re.compile(r"^(\w+): t = ([-+0-9.eE]+) / ([-+0-9.eE]+) s \((\d+)%")
 
 
 class State(StrEnum):
+    """Where a member stands (`study status`)."""
+
     PENDING = "pending"  # not started
     QUEUED = "queued"  # submitted to Slurm, not started
     RUNNING = "running"
@@ -58,6 +60,8 @@ class State(StrEnum):
 
 @dataclass(frozen=True)
 class MemberState:
+    """A member, its state, and why (note) and how far (progress)."""
+
     member: Member
     state: State
     note: str = ""
@@ -66,14 +70,17 @@ class MemberState:
 
 
 def member_dir(study: Path, member_id: str) -> Path:
+    """The member's case folder: <study>/members/<id>."""
     return study / "members" / member_id
 
 
 def log_path(study: Path, member_id: str) -> Path:
+    """The log of the member's `collapse run`: <study>/logs/<id>.log."""
     return study / "logs" / f"{member_id}.log"
 
 
 def claim_path(study: Path, member_id: str) -> Path:
+    """The file that says who runs the member (a local process or a Slurm job): <study>/logs/<id>.claim."""
     return study / "logs" / f"{member_id}.claim"
 
 
@@ -87,10 +94,12 @@ def write_claim(study: Path, member_id: str, **claim: Any) -> None:
 
 
 def release_claim(study: Path, member_id: str) -> None:
+    """Remove the member's claim (its run ended)."""
     claim_path(study, member_id).unlink(missing_ok=True)
 
 
 def read_claim(study: Path, member_id: str) -> dict[str, Any]:
+    """The member's claim, {} if it has none."""
     try:
         return dict(json.loads(claim_path(study, member_id).read_text()))
     except FileNotFoundError:  # never claimed, or released meanwhile
@@ -129,6 +138,7 @@ def prepare(spec: StudySpec, study: Path, members: list[Member]) -> None:
 
 
 def read_manifest(case: Path) -> dict[str, Any]:
+    """A case's manifest.json, {} before its first run."""
     path = case / MANIFEST
     return json.loads(path.read_text()) if path.exists() else {}
 
@@ -201,6 +211,7 @@ def member_state(study: Path, member: Member, alive: dict[str, str]) -> MemberSt
 
 
 def claim_key(claim: dict[str, Any]) -> str:
+    """What identifies the claim's runner: slurm:<job> or local:<host>:<pid> ("" for neither)."""
     if claim.get("executor") == "slurm":
         return f"slurm:{claim['job']}"
     if claim.get("executor") == "local":

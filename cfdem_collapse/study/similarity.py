@@ -48,6 +48,7 @@ class Run:
 
 
 def finished_runs(study: Path, states: list[MemberState]) -> list[Run]:
+    """The finished members with their scene, series and flow-depth profiles."""
     runs = []
     for s in states:
         if s.state is State.FINISHED and s.member.scene is not None:
