@@ -31,7 +31,7 @@ from pathlib import Path
 
 from rich.console import Console
 
-from cfdem_collapse.study.execute import run_study
+from cfdem_collapse.study.execute import StudyOptions, run_study
 from cfdem_collapse.study.members import expand
 from cfdem_collapse.study.spec import parse_spec
 
@@ -82,7 +82,9 @@ def main() -> None:
         for i in range(rounds):
             hand.append(timed(*by_hand_commands(tmp, spec_file, tmp / f"hand{i}")))
             wall, cpu_start = time.perf_counter(), time.process_time()
-            run_study(parse_spec(SPEC, spec_file), tmp / f"serial{i}", jobs=1, console=Console(quiet=True))
+            run_study(
+                parse_spec(SPEC, spec_file), tmp / f"serial{i}", StudyOptions(jobs=1), console=Console(quiet=True)
+            )
             serial.append(time.perf_counter() - wall)
             cpu.append(time.process_time() - cpu_start)
             pool.append(timed([*study, str(tmp / f"pool{i}"), "--jobs", "2"]))

@@ -22,7 +22,7 @@ from typer.core import TyperGroup
 from cfdem_collapse import __version__
 from cfdem_collapse.case.render import case_files, render_case
 from cfdem_collapse.errors import CollapseError, RunError, SceneError
-from cfdem_collapse.run.engines import Engine, choose_engine, engine_commands
+from cfdem_collapse.run.engines import Engine, RunOptions, choose_engine, engine_commands
 from cfdem_collapse.run.runner import load_case, run_case
 from cfdem_collapse.scene import presets, summary
 from cfdem_collapse.scene.definition import Fluid, Particles, Scene
@@ -246,16 +246,16 @@ def run(
             case_files(scene, case)  # renders in memory: refuses (CfdCaseError, ...) before anything is written
     else:
         scene, rendered = load_case(case), True
-    chosen = choose_engine(scene, engine)
+    options = RunOptions(engine=choose_engine(scene, engine), n_procs=n_procs, resume=resume, force=force)
     if dry_run:
-        typer.echo(f"engine: {chosen}")
-        for command in engine_commands(case, scene, chosen, n_procs, resume, dry_run=True):
+        typer.echo(f"engine: {options.engine}")
+        for command in engine_commands(case, scene, options, dry_run=True):
             typer.echo(command.shell())
         return
     if not rendered:
-        engine_commands(case, scene, chosen, n_procs, resume)  # a refused run of a preset renders nothing
+        engine_commands(case, scene, options)  # a refused run of a preset renders nothing
         render_case(scene, case)
-    manifest = run_case(case, chosen, n_procs, resume, force, err)
+    manifest = run_case(case, options, console=err)
     out.print(f"{case}: finished in {manifest.data['wall_time']:.1f} s; analyse with `collapse analyze {case}`")
 
 

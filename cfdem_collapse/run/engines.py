@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import shutil
 import sys
+from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
 
@@ -27,7 +28,8 @@ from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.scene.physics import select_physics
 
 __all__ = [
-    "Engine", "builtin_commands", "cfdem_commands", "choose_engine", "engine_commands", "latest_restart",
+    "Engine",
+    "RunOptions", "builtin_commands", "cfdem_commands", "choose_engine", "engine_commands", "latest_restart",
     "liggghts_commands", "solver_horizon",
 ]  # fmt: skip
 
@@ -197,14 +199,27 @@ def _resume_env(case: Path, resume: bool) -> dict[str, str]:
     return {RESUME_ENV: "1"}
 
 
-def engine_commands(
-    case: Path, scene: Scene, engine: Engine, n_procs: int | None, resume: bool, dry_run: bool = False
-) -> list[Command]:
-    """The command sequence of a (resolved) engine for a case; dry_run does not require the solver.
+@dataclass(frozen=True, kw_only=True)
+class RunOptions:
+    """How `collapse run` runs a case: the engine, the MPI ranks (None: the scene's numerics.n_procs), and
+    whether it continues an interrupted run (resume) or starts over with the old results archived (force)."""
+
+    engine: Engine = Engine.AUTO
+    n_procs: int | None = None
+    resume: bool = False
+    force: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "engine", Engine(self.engine))
+
+
+def engine_commands(case: Path, scene: Scene, options: RunOptions, *, dry_run: bool = False) -> list[Command]:
+    """The command sequence of a (resolved: not auto) engine for a case; dry_run does not require the solver.
 
     Reads the case folder (what is done already) but writes nothing; the case
     need not exist (a dry run of a preset).
     """
+    engine, n_procs, resume = options.engine, options.n_procs, options.resume
     if n_procs is not None and n_procs < 1:
         raise RunError(f"--np {n_procs}: must be >= 1")
     if engine is Engine.LIGGGHTS:

@@ -16,6 +16,7 @@ import contextlib
 import platform
 import sys
 import time
+from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -26,14 +27,21 @@ from cfdem_collapse import __version__
 from cfdem_collapse.case.checkpoints import archive_folder, frames_after, prepare_resume, set_aside
 from cfdem_collapse.case.paths import RUN_OUTPUTS, CasePaths, cfd_outputs, output_step
 from cfdem_collapse.errors import MissingFileError, RunError
-from cfdem_collapse.run.engines import Engine, choose_engine, engine_commands, latest_restart, solver_horizon
+from cfdem_collapse.run.engines import (
+    Engine,
+    RunOptions,
+    choose_engine,
+    engine_commands,
+    latest_restart,
+    solver_horizon,
+)
 from cfdem_collapse.run.lock import case_lock
 from cfdem_collapse.run.manifest import Manifest
 from cfdem_collapse.run.processes import Command, CommandInterrupted, DiskFull, DiskGuard, execute, mpirun_version, tail
 from cfdem_collapse.run.progress import ProgressBar
 from cfdem_collapse.scene.definition import Scene
 
-__all__ = ["Engine", "Manifest", "RunError", "archive_outputs", "load_case", "run_case"]
+__all__ = ["Engine", "Manifest", "RunError", "RunOptions", "archive_outputs", "load_case", "run_case"]
 
 
 def archive_outputs(case: Path) -> Path:
@@ -43,10 +51,10 @@ def archive_outputs(case: Path) -> Path:
     return target
 
 
-def _check_state(case: Path, manifest: Manifest, resume: bool, force: bool) -> None:
-    if manifest.status == "finished" and not force:
+def _check_state(case: Path, manifest: Manifest, options: RunOptions) -> None:
+    if manifest.status == "finished" and not options.force:
         raise RunError(f"{case} has a finished run; use --force to run again (results move to archive/)")
-    if manifest.status in ("running", "interrupted", "failed") and not (resume or force):
+    if manifest.status in ("running", "interrupted", "failed") and not (options.resume or options.force):
         raise RunError(f"{case} has a {manifest.status} run; use --resume to continue it or --force to start over")
 
 
@@ -60,34 +68,28 @@ def load_case(case: Path) -> Scene:
     return Scene.load(scene_file)
 
 
-def run_case(
-    case: Path,
-    engine: Engine | str = Engine.AUTO,
-    n_procs: int | None = None,
-    resume: bool = False,
-    force: bool = False,
-    console: Console | None = None,
-) -> Manifest:
+def run_case(case: Path, options: RunOptions | None = None, *, console: Console | None = None) -> Manifest:
     """Run a rendered case folder to its end time under the case's lock; returns the manifest.
 
     Everything that can be refused (engine, processes, resume, state, lock) is
     checked before anything in the case is written.
     """
     console = console or Console(stderr=True)
+    options = options or RunOptions()
     scene = load_case(case)
-    engine = choose_engine(scene, engine)
-    if resume and force:
+    options = replace(options, engine=choose_engine(scene, options.engine))
+    if options.resume and options.force:
         raise RunError("--resume and --force exclude each other")
     with case_lock(case, notify=console.print):
         manifest = Manifest.open(case)
-        _check_state(case, manifest, resume, force)
-        commands = engine_commands(case, scene, engine, n_procs, resume)
-        if force and manifest.status:
+        _check_state(case, manifest, options)
+        commands = engine_commands(case, scene, options)
+        if options.force and manifest.status:
             console.print(f"previous results moved to {archive_outputs(case)}")
             manifest = Manifest.open(case)
-        if resume:
-            _set_aside_for_resume(case, scene, engine, console)
-        return _run_commands(case, scene, engine, n_procs, commands, manifest, console)
+        if options.resume:
+            _set_aside_for_resume(case, scene, options.engine, console)
+        return _run_commands(case, scene, commands, manifest, options=options, console=console)
 
 
 def _set_aside_for_resume(case: Path, scene: Scene, engine: Engine, console: Console) -> None:
@@ -107,13 +109,7 @@ def _set_aside_for_resume(case: Path, scene: Scene, engine: Engine, console: Con
 
 
 def _run_commands(
-    case: Path,
-    scene: Scene,
-    engine: Engine,
-    n_procs: int | None,
-    commands: list[Command],
-    manifest: Manifest,
-    console: Console,
+    case: Path, scene: Scene, commands: list[Command], manifest: Manifest, *, options: RunOptions, console: Console
 ) -> Manifest:
     """Execute the commands in order, recording each in the manifest."""
     case_paths = CasePaths(case)
@@ -123,8 +119,8 @@ def _run_commands(
     manifest.data.update(
         {
             "scene": scene.to_dict(),
-            "engine": engine.value,
-            "n_procs": n_procs or scene.numerics.n_procs,
+            "engine": options.engine.value,
+            "n_procs": options.n_procs or scene.numerics.n_procs,
             "seed": scene.numerics.seed,
             "dt": scene.dt,
             "end_time": scene.end_time,

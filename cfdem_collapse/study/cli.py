@@ -11,7 +11,7 @@ from rich.table import Table
 
 from cfdem_collapse.errors import StudyError
 from cfdem_collapse.study.accuracy import FIDELITY_TOLERANCE, cheapest_within
-from cfdem_collapse.study.execute import Executor, Study, failures, open_study, run_study, states
+from cfdem_collapse.study.execute import Executor, Study, StudyOptions, failures, open_study, run_study, states
 from cfdem_collapse.study.folder import SPEC, MemberState, State
 from cfdem_collapse.study.slurm import SlurmOptions
 from cfdem_collapse.study.spec import find_spec, load_spec, shipped_specs
@@ -53,8 +53,16 @@ def run(
     spec = load_spec(path)
     study = out_dir or _default_out(path, spec.name)
     try:
-        options = SlurmOptions(partition, time_limit, account)
-        final = run_study(spec, study, executor, jobs, force, dry_run, options, wait, err, reuse)
+        options = StudyOptions(
+            executor=executor,
+            jobs=jobs,
+            force=force,
+            dry_run=dry_run,
+            wait=wait,
+            reuse=tuple(reuse or ()),
+            slurm=SlurmOptions(partition=partition, time=time_limit, account=account),
+        )
+        final = run_study(spec, study, options, console=err)
     except KeyboardInterrupt:
         raise typer.Exit(130) from None
     if dry_run:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
 
@@ -201,17 +201,30 @@ def _tasks(study: Study, current: list[MemberState], force: bool) -> list[Task]:
     return tasks
 
 
+@dataclass(frozen=True, kw_only=True)
+class StudyOptions:
+    """How `collapse study run` runs a study: on this machine (at most `jobs` members at once; None: cores /
+    ranks per member) or on Slurm (`slurm`: sbatch's options; `wait` for the jobs), finished members again
+    (force), only printing what it would do (dry_run), and the study folders whose finished runs of the same
+    scenes are copied instead of run (reuse)."""
+
+    executor: Executor = Executor.LOCAL
+    jobs: int | None = None
+    force: bool = False
+    dry_run: bool = False
+    slurm: slurm.SlurmOptions = field(default_factory=slurm.SlurmOptions)
+    wait: bool = True
+    reuse: tuple[Path, ...] = ()
+
+    def __post_init__(self) -> None:
+        try:
+            object.__setattr__(self, "executor", Executor(self.executor))
+        except ValueError:
+            raise StudyError(f"--executor {self.executor}: choose one of {'|'.join(Executor)}") from None
+
+
 def run_study(
-    spec: StudySpec,
-    path: Path,
-    executor: str = "local",
-    jobs: int | None = None,
-    force: bool = False,
-    dry_run: bool = False,
-    options: slurm.SlurmOptions | None = None,
-    wait: bool = True,
-    console: Console | None = None,
-    reuse: list[Path] | None = None,
+    spec: StudySpec, path: Path, options: StudyOptions | None = None, *, console: Console | None = None
 ) -> list[MemberState]:
     """Bring every member of the study to finished; returns the members' states at the end.
 
@@ -221,16 +234,15 @@ def run_study(
     and another study is running the same scene).
     """
     console = console or Console(stderr=True)
-    choices = [e.value for e in Executor]
-    if executor not in choices:
-        raise StudyError(f"--executor {executor}: choose one of {'|'.join(choices)}")
-    if executor == "slurm":
+    options = options or StudyOptions()
+    executor, force = options.executor, options.force
+    if executor is Executor.SLURM:
         path = path.resolve()  # the job script runs elsewhere, in the study folder: every path in it is absolute
     require_folder(path)
     members = expand(spec)
-    reuse = reuse or []
+    reuse = list(options.reuse)
     check_sources(reuse, spec.engine)
-    if dry_run:
+    if options.dry_run:
         study = Study(path, spec.name, members, spec.reference, spec.engine)
         current = states(study) if (path / INDEX).exists() else [_fresh(m) for m in members]
         copies = find_sources(current, reuse)
@@ -251,9 +263,10 @@ def run_study(
         console.print(f"{member_id}: copied the finished run {source.case}")
     current = states(study)
     tasks = _tasks(study, current, force)
-    if executor == "slurm":  # an orphaned run is this host's process: a job cannot wait for it
+    if executor is Executor.SLURM:  # an orphaned run is this host's process: a job cannot wait for it
         tasks = [t for t in tasks if t.commands]
-    if executor == "local":
+    jobs = options.jobs
+    if executor is Executor.LOCAL:
         jobs = jobs or default_jobs(tasks)
         check_jobs(jobs, tasks)
     started = {t.member_id for t in tasks}
@@ -262,7 +275,7 @@ def run_study(
     if tasks:
         with StudyProgress(console, len(members), done, started) as progress:
             try:
-                if executor == "local":
+                if executor is Executor.LOCAL:
 
                     def copy_if_made(state: MemberState) -> bool:
                         running = running_source(state, reuse)
@@ -290,16 +303,16 @@ def run_study(
                     local = LocalExecutor(path, jobs or 1, settle)
                     local.run(tasks, lambda _: progress.update(study, states(study)))
                 else:
-                    job_ids = slurm.submit(path, spec.name, tasks, options or slurm.SlurmOptions())
+                    job_ids = slurm.submit(path, spec.name, tasks, options.slurm)
                     console.print(f"submitted Slurm job(s) {', '.join(job_ids)}")
-                    while wait:
+                    while options.wait:
                         now = states(study)
                         progress.update(study, now)
                         if not any(s.state in _ACTIVE for s in now):
                             break
                         time.sleep(SLURM_POLL)
             except KeyboardInterrupt:
-                if executor == "slurm":
+                if executor is Executor.SLURM:
                     console.print(f"stopped waiting; the jobs go on: `collapse study status {path}`")
                 else:
                     console.print(f"interrupted; resume with `collapse study run {spec_hint(path)}`")

@@ -58,9 +58,10 @@ def test_manifest_records_mpirun_where_it_launches(tmp_path: Path) -> None:
     case = tmp_path / "tiny"
     scene = tiny_scene()
     render_case(scene, case)
-    parallel = engines.engine_commands(case, scene, engines.Engine.LIGGGHTS, 2, resume=False)
+    parallel = engines.engine_commands(case, scene, engines.RunOptions(engine=engines.Engine.LIGGGHTS, n_procs=2))
     assert processes.mpirun_version(parallel)["mpirun"].startswith("mpirun (Open MPI) 4")
-    assert processes.mpirun_version(engines.engine_commands(case, scene, engines.Engine.LIGGGHTS, 1, False)) == {}
+    serial = engines.engine_commands(case, scene, engines.RunOptions(engine=engines.Engine.LIGGGHTS, n_procs=1))
+    assert processes.mpirun_version(serial) == {}
 
 
 def dead_pid() -> int:
