@@ -234,7 +234,9 @@ def run(
     """Run a case folder, or render a preset first and run it."""
     if fidelity is not None or case is None:
         if fidelity is not None:
-            scene = _fidelity_scene(regime, size, resolution, fidelity, case, scene_file)
+            scene = _fidelity_scene(
+                regime, size, resolution=resolution, level=fidelity, case=case, scene_file=scene_file
+            )
             default = Path("runs") / f"{scene.name}-{fidelity}"
         else:
             resolution = resolution or presets.DEFAULT_RESOLUTION

@@ -76,7 +76,7 @@ class Marker:
 
 
 def _marker(row: summary.Summary, shape: str) -> Marker:
-    return Marker(row.id, row.St, row.r_rho, classify(row.St, row.r_rho), shape)
+    return Marker(row.id, row.St, r_rho=row.r_rho, regime=classify(row.St, row.r_rho), shape=shape)
 
 
 def table1_markers() -> list[Marker]:

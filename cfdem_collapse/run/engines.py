@@ -123,7 +123,7 @@ def _packing(case: Path, scene: Scene, n_procs: int) -> list[Command]:
     if CasePaths(case).packing_checkpoint.exists():
         argv += ["-var", "resume_packing", "1"]
     end = dem_plan(scene).packing_steps * scene.dt
-    return [Command("packing", argv, CasePaths(case).dem, end, liggghts_progress(scene.dt))]
+    return [Command("packing", argv, cwd=CasePaths(case).dem, end_time=end, progress=liggghts_progress(scene.dt))]
 
 
 def _mesh(case: Path) -> list[Command]:
@@ -145,7 +145,7 @@ def liggghts_commands(case: Path, scene: Scene, n_procs: int, resume: bool) -> l
         if restart is None:
             raise RunError(f"{case}: nothing to resume (no restart file in {RESTART_DIR}); run without --resume")
         run += ["-var", "restart_file", str(restart.relative_to(dem))]
-    commands.append(Command("release", run, dem, scene.end_time, liggghts_progress(scene.dt)))
+    commands.append(Command("release", run, cwd=dem, end_time=scene.end_time, progress=liggghts_progress(scene.dt)))
     return commands
 
 
@@ -171,7 +171,7 @@ def cfdem_commands(case: Path, scene: Scene, resume: bool, require_solver: bool 
         commands.append(Command("decomposePar", ["decomposePar"], cfd))
     solve = [*_mpi_launcher(n), solver, *(["-parallel"] if n > 1 else [])]
     env = {**(found.env() if found is not None else {}), **_mpi_yield_env(n), **_resume_env(case, resume)}
-    commands.append(Command(SOLVER, solve, cfd, plan.end_time, foam_progress, env))
+    commands.append(Command(SOLVER, solve, cwd=cfd, end_time=plan.end_time, progress=foam_progress, env=env))
     if n > 1:
         commands.append(Command("reconstructPar", ["reconstructPar", "-noLagrangian"], cfd))
     return commands
@@ -257,9 +257,9 @@ def builtin_commands(case: Path, scene: Scene, resume: bool, n_procs: int | None
     coupled = Command(
         "coupler",
         [*_mpi_launcher(n), sys.executable, *module, str(case.resolve())],
-        case,
-        plan.end_time,
-        foam_progress,
-        env,
+        cwd=case,
+        end_time=plan.end_time,
+        progress=foam_progress,
+        env=env,
     )
     return [*_mesh(case), *_packing(case, scene, scene.numerics.n_procs), coupled]

@@ -16,7 +16,7 @@ import tomllib
 import types
 import typing
 from dataclasses import dataclass, field
-from enum import StrEnum
+from enum import Enum, StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -389,7 +389,9 @@ class Scene:
     @property
     def step_limit(self) -> scaling.StepLimit:
         p = self.particles
-        return scaling.dem_step_limit(self.r_min, p.rho_p, p.youngs_modulus, p.poisson_ratio, self.h_i)
+        return scaling.dem_step_limit(
+            self.r_min, p.rho_p, youngs_modulus=p.youngs_modulus, poisson_ratio=p.poisson_ratio, h_i=self.h_i
+        )
 
     @property
     def dt(self) -> float:
@@ -515,6 +517,8 @@ def accepts(kind: Any, value: object) -> bool:
     """Whether a TOML value fits a field annotation: int, float (an int is a float too), str, X | None."""
     if isinstance(kind, types.UnionType) or typing.get_origin(kind) is typing.Union:
         return any(accepts(k, value) for k in typing.get_args(kind))
+    if isinstance(kind, type) and issubclass(kind, Enum):  # a word of TOML: one of the enum's values
+        return isinstance(value, str) and value in {member.value for member in kind}
     if kind is type(None):
         return value is None
     if isinstance(value, bool):
@@ -525,7 +529,9 @@ def accepts(kind: Any, value: object) -> bool:
 
 
 def type_name(kind: Any) -> str:
-    """float, int, str, or 'float or int' for a union (None left out)."""
+    """float, int, str, 'float or int' for a union (None left out), 'one of A, B' for an enum."""
+    if isinstance(kind, type) and issubclass(kind, Enum):
+        return "one of " + ", ".join(member.value for member in kind)
     names = [k.__name__ for k in typing.get_args(kind) if k is not type(None)] if typing.get_args(kind) else []
     return " or ".join(names) if names else getattr(kind, "__name__", str(kind))
 

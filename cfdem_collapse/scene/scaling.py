@@ -47,7 +47,7 @@ def terminal_velocity_inertial(
 
 def tau_inertial(d_p: float, rho_p: float, rho_f: float, c_d: float = C_D_INERTIAL, g: float = G) -> float:
     """Inertial response time tau_I = rho_p / ((rho_p - rho_f) g) * v_tI (J19 eq. 9)."""
-    v_t = terminal_velocity_inertial(d_p, rho_p, rho_f, c_d, g)
+    v_t = terminal_velocity_inertial(d_p, rho_p, rho_f=rho_f, c_d=c_d, g=g)
     return rho_p / ((rho_p - rho_f) * g) * v_t
 
 
@@ -72,7 +72,7 @@ def t_viscous(h_i: float, d_p: float, rho_p: float, mu_f: float) -> float:
 
 def t_inertial(h_i: float, d_p: float, rho_p: float, rho_f: float, c_d: float = C_D_INERTIAL, g: float = G) -> float:
     """Macroscopic inertial time t_I = h_i / v_tI (J19 eq. 12)."""
-    return h_i / terminal_velocity_inertial(d_p, rho_p, rho_f, c_d, g)
+    return h_i / terminal_velocity_inertial(d_p, rho_p, rho_f=rho_f, c_d=c_d, g=g)
 
 
 def stokes_number(d_p: float, rho_p: float, rho_f: float, mu_f: float, g: float = G) -> float:
@@ -93,7 +93,7 @@ def reynolds_number(
     d_p: float, rho_p: float, rho_f: float, mu_f: float, c_d: float = C_D_INERTIAL, g: float = G
 ) -> float:
     """Re = tau_V / tau_I = St / r_rho (J19 eq. 15)."""
-    return stokes_number(d_p, rho_p, rho_f, mu_f, g) / density_ratio(rho_p, rho_f, c_d)
+    return stokes_number(d_p, rho_p, rho_f=rho_f, mu_f=mu_f, g=g) / density_ratio(rho_p, rho_f, c_d)
 
 
 # --- flow regimes -----------------------------------------------------------
@@ -224,6 +224,8 @@ def dem_step_limit(
     """
     v_impact = math.sqrt(2.0 * g * h_i)
     t_r = rayleigh_time(r_min, rho_p, youngs_modulus, poisson_ratio)
-    t_h = hertz_contact_time(r_min, rho_p, youngs_modulus, poisson_ratio, v_impact)
+    t_h = hertz_contact_time(
+        r_min, rho_p, youngs_modulus=youngs_modulus, poisson_ratio=poisson_ratio, impact_velocity=v_impact
+    )
     limit = min(RAYLEIGH_FRACTION * t_r, HERTZ_FRACTION * t_h)
-    return StepLimit(t_r, t_h, v_impact, limit, DEFAULT_DT_SAFETY * limit)
+    return StepLimit(t_r, t_h, impact_velocity=v_impact, limit=limit, default=DEFAULT_DT_SAFETY * limit)

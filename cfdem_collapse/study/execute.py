@@ -95,7 +95,7 @@ def open_study(path: Path) -> Study:
     for m in index["members"]:
         scene = None if m["error"] else Scene.load(member_dir(path, m["id"]) / "scene.toml")
         members.append(Member(m["id"], m["values"], scene, m["error"]))
-    return Study(path, index["name"], members, index["reference"], index["engine"])
+    return Study(path, index["name"], members=members, reference=index["reference"], engine=index["engine"])
 
 
 def states(study: Study) -> list[MemberState]:
@@ -243,7 +243,7 @@ def run_study(
     reuse = list(options.reuse)
     check_sources(reuse, spec.engine)
     if options.dry_run:
-        study = Study(path, spec.name, members, spec.reference, spec.engine)
+        study = Study(path, spec.name, members=members, reference=spec.reference, engine=spec.engine)
         current = states(study) if (path / INDEX).exists() else [_fresh(m) for m in members]
         copies = find_sources(current, reuse)
         for member_id, source in copies.items():

@@ -182,10 +182,10 @@ class FluidSolver:
         return cls(
             shape,
             h,
-            settings.nu,
-            settings.rho_f,
-            settings.dt,
-            boundaries or Boundaries.scene_box(),
+            nu=settings.nu,
+            rho=settings.rho_f,
+            dt=settings.dt,
+            boundaries=boundaries or Boundaries.scene_box(),
             ddt_alpha=settings.continuity is ContinuityForm.B,  # couplingProperties' useDDTvoidfraction
             controls=controls or TIGHT,
             model_type=settings.model_type,
@@ -297,7 +297,7 @@ class FluidSolver:
         else:
             ddt_eps = self._zero
         report = StepReport(0.0, 0.0)
-        self._momentum_predictor(alpha, alpha_old, ksl, us, f_expl, report)
+        self._momentum_predictor(alpha, alpha_old, ksl=ksl, us=us, f_expl=f_expl, report=report)
         t1 = time.perf_counter()
         report.momentum_time = t1 - t0
         self._correctors(ddt_eps, report)
