@@ -30,6 +30,25 @@ from cfdem_collapse.scene.presets import Size
 from cfdem_collapse.scene.scaling import Regime
 from cfdem_collapse.study.cli import study_app
 
+__all__ = [
+    "CollapseGroup",
+    "Fidelity_",
+    "OutputFormat",
+    "Regime_",
+    "Resolution_",
+    "SceneFile_",
+    "Size_",
+    "analyze",
+    "app",
+    "err",
+    "fail",
+    "main",
+    "out",
+    "render",
+    "run",
+    "scale",
+]
+
 out = Console(width=140)
 err = Console(stderr=True, soft_wrap=True)
 

@@ -14,6 +14,22 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+__all__ = [
+    "AnalysisError",
+    "CaseExistsError",
+    "CfdCaseError",
+    "CollapseError",
+    "DumpFormatError",
+    "FluidOutputError",
+    "LockError",
+    "MissingFileError",
+    "OutputExistsError",
+    "RunError",
+    "SceneError",
+    "StudyError",
+    "toml_syntax_error",
+]
+
 
 class CollapseError(Exception):
     """Base of every expected failure: the message says what is wrong and what to do."""

@@ -4,3 +4,5 @@ series (x_f, y_t, kinetic energies, flow-depth profiles), fluid_energy (the flui
 kinetic energies, J19 eq. 25), figures (matplotlib), report (a case's post/ tables
 and figures/).
 """
+
+__all__: list[str] = []

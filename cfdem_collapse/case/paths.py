@@ -22,6 +22,34 @@ from pathlib import Path
 
 from cfdem_collapse.errors import OutputExistsError
 
+__all__ = [
+    "ARCHIVE",
+    "CFD",
+    "CFDEM_CHECKPOINT",
+    "CasePaths",
+    "DEM",
+    "DEM_POST",
+    "DUMP_DIR",
+    "DUMP_PATTERN",
+    "FIGURES",
+    "LOCK",
+    "LOGS",
+    "MANIFEST",
+    "PACKING",
+    "PACKING_CHECKPOINT",
+    "POST",
+    "RESTART_DIR",
+    "RESTART_PATTERN",
+    "RESUME_ENV",
+    "RUN_OUTPUTS",
+    "SCENE",
+    "cfd_outputs",
+    "from_cfd",
+    "from_dem",
+    "output_step",
+    "require_folder",
+]
+
 SCENE = Path("scene.toml")
 MANIFEST = Path("manifest.json")
 LOCK = Path("run.lock")

@@ -23,6 +23,27 @@ from cfdem_collapse.scene.definition import POUR_HEIGHT_FACTOR, Scene
 from cfdem_collapse.scene.physics import PhysicsPlan, select_physics
 from cfdem_collapse.scene.scaling import t_free_fall
 
+__all__ = [
+    "DEM_ONLY_PROCESSORS",
+    "DemPlan",
+    "DiameterClass",
+    "EXPECTED_PACKING",
+    "LIGGGHTS_E_RANGE",
+    "NEIGHBOR_SKIN",
+    "POUR_EXCESS",
+    "RELAX_FRACTION",
+    "RELAX_MIN_FRACTION",
+    "RESTARTS",
+    "REST_CHECKS",
+    "REST_SPEED_FRACTION",
+    "SETTLE_FALL_TIMES",
+    "SETTLE_MIN_FALL_TIMES",
+    "THERMO_LINES",
+    "case_files",
+    "dem_plan",
+    "render_case",
+]
+
 #: Solid fraction expected after settling (J19 section 3.1 reports ~0.56) and
 #: the excess poured so that the settled column overtops h_i before trimming.
 EXPECTED_PACKING = 0.58

@@ -18,6 +18,8 @@ import jinja2
 
 from cfdem_collapse.errors import CaseExistsError
 
+__all__ = ["TEMPLATE_DIR", "environment", "render", "template_vars", "write_files"]
+
 
 def _template_dir() -> Path:
     packaged = resources.files("cfdem_collapse") / "case_templates"

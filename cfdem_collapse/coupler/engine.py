@@ -68,6 +68,24 @@ from cfdem_collapse.coupler.precompile import compile_kernels
 from cfdem_collapse.coupler.settings import CouplingSettings
 from cfdem_collapse.scene.definition import ContinuityForm, ModelType, Scene
 
+__all__ = [
+    "Coupler",
+    "CouplingState",
+    "FLUID_PLACEMENTS",
+    "FLUID_PLACEMENT_ENV",
+    "OVERLAP_ENV",
+    "OVERLAP_MODES",
+    "SPLIT_PREFIX",
+    "StepTimes",
+    "flat",
+    "grid",
+    "main",
+    "run",
+    "world",
+    "write_checkpoint",
+    "z_split",
+]
+
 #: Where the fluid is solved on several ranks (default first): "root" (rank 0, which broadcasts u,
 #: grad p, div tau; the other ranks wait, yielding their core) or "replicated" (every rank, the same
 #: fluid from the same summed cell arrays, no broadcast). Measured by benchmarks/bench_coupler.py at

@@ -3,3 +3,5 @@
 dumps (LIGGGHTS text dumps), foam_fields (OpenFOAM time directories, foamToVTK,
 LIGGGHTS VTK).
 """
+
+__all__: list[str] = []

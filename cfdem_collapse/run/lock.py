@@ -31,6 +31,8 @@ from pathlib import Path
 from cfdem_collapse.case.paths import CasePaths
 from cfdem_collapse.errors import LockError
 
+__all__ = ["acquire", "case_lock", "live_holder", "process_identity", "release"]
+
 
 def _alive(pid: int) -> bool:
     """Whether a process with this pid exists on this host (signal 0 checks without signalling)."""

@@ -16,6 +16,8 @@ import subprocess
 from collections.abc import Sequence
 from pathlib import Path
 
+__all__ = ["DEBIAN_FOAM_DIR", "foam_env", "mpi_env", "run_foam"]
+
 #: Debian's OpenFOAM v1912 project directory (holds etc/controlDict).
 DEBIAN_FOAM_DIR = Path("/usr/share/openfoam")
 

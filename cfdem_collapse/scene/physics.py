@@ -19,6 +19,15 @@ from cfdem_collapse.scene import scaling
 from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.scene.scaling import Regime
 
+__all__ = [
+    "C_VIRTUAL_MASS",
+    "LIFT_REYNOLDS_THRESHOLD",
+    "Model",
+    "PhysicsPlan",
+    "VIRTUAL_MASS_THRESHOLD",
+    "select_physics",
+]
+
 #: Added-mass coefficient of a sphere.
 C_VIRTUAL_MASS = 0.5
 #: Virtual mass is modelled when the added mass C_vm rho_f / rho_p exceeds this

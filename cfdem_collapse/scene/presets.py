@@ -21,6 +21,25 @@ from cfdem_collapse.scene import scaling
 from cfdem_collapse.scene.definition import Column, Domain, Fluid, Numerics, Particles, Scene, SceneError
 from cfdem_collapse.scene.scaling import Regime
 
+__all__ = [
+    "AIR",
+    "DEFAULT_RESOLUTION",
+    "D_REF",
+    "E_REF",
+    "LETTER",
+    "MIN_RESOLUTION",
+    "PAPER_RESOLUTION",
+    "REFERENCE_FLUID",
+    "SIZES",
+    "Size",
+    "domain_for",
+    "parse_regime",
+    "parse_size",
+    "preset",
+    "preset_fluid",
+    "table1",
+]
+
 
 class Size(StrEnum):
     """The three particle sizes of J19 Table 1: large, medium, small."""

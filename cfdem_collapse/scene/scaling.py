@@ -12,6 +12,38 @@ import math
 from dataclasses import dataclass
 from enum import StrEnum
 
+__all__ = [
+    "CASSAR",
+    "COURRECH_DU_PONT",
+    "C_D_INERTIAL",
+    "DEFAULT_DT_SAFETY",
+    "G",
+    "HERTZ_FRACTION",
+    "RAYLEIGH_FRACTION",
+    "Regime",
+    "RegimeBoundaries",
+    "StepLimit",
+    "classify",
+    "dem_step_limit",
+    "density_ratio",
+    "hertz_contact_time",
+    "rayleigh_time",
+    "reduced_gravity",
+    "reynolds_number",
+    "similar_linear_contact",
+    "similar_viscosity",
+    "similar_youngs_modulus",
+    "stokes_number",
+    "t_free_fall",
+    "t_inertial",
+    "t_viscous",
+    "tau_free_fall",
+    "tau_inertial",
+    "tau_viscous",
+    "terminal_velocity_inertial",
+    "terminal_velocity_viscous",
+]
+
 #: Gravitational acceleration (m/s^2).
 G = 9.81
 

@@ -9,6 +9,8 @@ from cfdem_collapse.scene.definition import Fluid, Scene
 from cfdem_collapse.scene.physics import select_physics
 from cfdem_collapse.scene.scaling import CASSAR
 
+__all__ = ["Summary", "similar_scenes", "summarize", "table1"]
+
 
 @dataclass(frozen=True)
 class Summary:

@@ -19,6 +19,8 @@ import pandas as pd
 
 from cfdem_collapse.errors import StudyError
 
+__all__ = ["FIDELITY_TOLERANCE", "cheapest_within", "with_accuracy"]
+
 #: The tolerance the issue asks about and the figures draw: within 5% of the reference.
 FIDELITY_TOLERANCE = 0.05
 

@@ -16,6 +16,8 @@ from cfdem_collapse.study.folder import SPEC, MemberState, State
 from cfdem_collapse.study.slurm import SlurmOptions
 from cfdem_collapse.study.spec import find_spec, load_spec, shipped_specs
 
+__all__ = ["analyze", "err", "list_specs", "out", "run", "show", "status", "study_app"]
+
 study_app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
 out = Console(width=140)
 err = Console(stderr=True, soft_wrap=True)

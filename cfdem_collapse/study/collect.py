@@ -23,6 +23,8 @@ from cfdem_collapse.study.folder import SERIES, MemberState, State, member_dir, 
 from cfdem_collapse.study.members import Member
 from cfdem_collapse.study.metrics import difference_to_reference, member_metrics
 
+__all__ = ["ID_COLUMNS", "read_series", "study_table", "write_table"]
+
 #: Columns that identify a member and its run; everything after them depends on the run's numbers.
 ID_COLUMNS = ["id", "state", "note"]
 

@@ -47,6 +47,23 @@ from cfdem_collapse.study.members import Member, expand
 from cfdem_collapse.study.reuse import Source, check_sources, copy_in, find_sources, same_scene
 from cfdem_collapse.study.spec import StudySpec
 
+__all__ = [
+    "Executor",
+    "REUSE_POLL",
+    "SLURM_POLL",
+    "Study",
+    "StudyOptions",
+    "StudyProgress",
+    "failures",
+    "member_now",
+    "open_study",
+    "run_study",
+    "running_source",
+    "spec_hint",
+    "states",
+    "write_index",
+]
+
 
 class Executor(StrEnum):
     """Where a study's members run: this machine's pool or a Slurm cluster."""

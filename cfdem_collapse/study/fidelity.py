@@ -28,6 +28,8 @@ from cfdem_collapse.study.accuracy import cheapest_within
 from cfdem_collapse.study.members import apply_overrides, expand
 from cfdem_collapse.study.spec import PRESET_AXES, load_spec, studies_dir
 
+__all__ = ["E_FIELD", "Fidelity", "choose", "fidelity_scene", "parse_level", "results_for"]
+
 _LEVEL = re.compile(r"^(\d+(?:\.\d+)?)pct$")
 E_FIELD = "particles.youngs_modulus"
 

@@ -18,6 +18,8 @@ from cfdem_collapse.study.accuracy import FIDELITY_TOLERANCE  # noqa: E402
 from cfdem_collapse.study.collect import read_series  # noqa: E402
 from cfdem_collapse.study.folder import MemberState, State  # noqa: E402
 
+__all__ = ["accuracy_cost", "cost", "curves", "draw"]
+
 
 def curves(study: Path, states: list[MemberState], reference: str | None, path: Path) -> Path:
     """(x_f - l_i)/l_i and (y_t - h_i)/h_i against t/t_regime for every finished member; the reference in black."""

@@ -39,6 +39,32 @@ from cfdem_collapse.run.lock import live_holder
 from cfdem_collapse.study.members import Member
 from cfdem_collapse.study.spec import ENGINE_AXIS, StudySpec
 
+__all__ = [
+    "INDEX",
+    "MemberState",
+    "SERIES",
+    "SPEC",
+    "State",
+    "claim_key",
+    "claim_path",
+    "collapse_exe",
+    "finished_run",
+    "last_progress",
+    "local_claim_alive",
+    "log_path",
+    "member_commands",
+    "member_dir",
+    "member_state",
+    "percent",
+    "prepare",
+    "progress_fraction",
+    "read_claim",
+    "read_manifest",
+    "release_claim",
+    "resumable",
+    "write_claim",
+]
+
 SPEC = "study.toml"
 INDEX = "members.json"
 SERIES = Path("post/series.csv")

@@ -23,6 +23,8 @@ from pathlib import Path
 from cfdem_collapse.errors import StudyError
 from cfdem_collapse.study.folder import log_path, release_claim, write_claim
 
+__all__ = ["LocalExecutor", "POLL", "STOP_GRACE", "Task", "check_jobs", "default_jobs", "usable_cores"]
+
 #: Seconds between two refreshes of the progress display.
 POLL = 0.5
 #: Seconds a member gets to stop cleanly after SIGINT before it is killed.

@@ -17,6 +17,8 @@ from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Fluid, Scene, SceneError
 from cfdem_collapse.study.spec import ENGINE_AXIS, PRESET_AXES, StudySpec
 
+__all__ = ["LABELS", "Member", "apply_overrides", "build_member", "expand", "member_id"]
+
 #: Short labels of the usual axes in member ids (e.g. FM-r6-E2.5e6-s1); other fields use their own name.
 LABELS = {
     "resolution": "r",

@@ -15,6 +15,16 @@ import pandas as pd
 from cfdem_collapse.analysis.series import normalized
 from cfdem_collapse.scene.definition import Scene
 
+__all__ = [
+    "ARREST_ENERGY_FRACTION",
+    "ARREST_RUNOUT_TOLERANCE",
+    "TRAVEL_FRACTION",
+    "arrest_time",
+    "difference_to_reference",
+    "member_metrics",
+    "travel_time",
+]
+
 #: The front has arrested once it stays within this fraction of l_i of its final position. J19 (section 4.3)
 #: reads the arrest off Fig. 7's front curves ("duration ... to arrest ~3.5" t_F dry, ~2.5 t_I inertial);
 #: 1% of l_i is below one step of the measured front (series.PROFILE_DX = d_p/2, 1.7% of l_i = 30 d_p), so

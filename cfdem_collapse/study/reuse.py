@@ -38,6 +38,8 @@ from cfdem_collapse.study.folder import (
 from cfdem_collapse.study.members import Member
 from cfdem_collapse.study.spec import ENGINE_AXIS
 
+__all__ = ["Source", "check_sources", "copy_in", "find_sources", "same_scene"]
+
 
 @dataclass(frozen=True)
 class Source:

@@ -20,6 +20,8 @@ from cfdem_collapse.files import replacing
 from cfdem_collapse.scene.scaling import Regime
 from cfdem_collapse.study.folder import MemberState, State
 
+__all__ = ["EXPECTED", "analyze", "signatures"]
+
 #: J19's signatures: the partial energy that peaks higher, and the arrest time (regime time units; None:
 #: J19 gives none).
 EXPECTED = {

@@ -33,6 +33,20 @@ from cfdem_collapse.scene.scaling import Regime  # noqa: E402
 from cfdem_collapse.study.collect import read_series  # noqa: E402
 from cfdem_collapse.study.folder import MemberState, State, member_dir  # noqa: E402
 
+__all__ = [
+    "GRID_POINTS",
+    "QUANTITIES",
+    "Run",
+    "analyze",
+    "by_regime_and_size",
+    "draw_curves",
+    "draw_energies",
+    "draw_profiles",
+    "finished_runs",
+    "scores",
+    "varies_size",
+]
+
 GRID_POINTS = 200
 QUANTITIES = {"x_f": "runout", "y_t": "top"}
 

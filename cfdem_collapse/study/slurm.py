@@ -30,6 +30,8 @@ from cfdem_collapse.errors import StudyError
 from cfdem_collapse.study.folder import log_path, write_claim
 from cfdem_collapse.study.local import Task
 
+__all__ = ["SlurmOptions", "array_script", "final_states", "queue", "submit", "task_output"]
+
 _HINT = "install Slurm's clients (apt-get install slurm-client) and point SLURM_CONF at the cluster's slurm.conf"
 
 

@@ -43,6 +43,20 @@ from cfdem_collapse.run.engines import Engine
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import accepts, field_types, type_name
 
+__all__ = [
+    "Base",
+    "ENGINES",
+    "ENGINE_AXIS",
+    "PRESET_AXES",
+    "StudySpec",
+    "find_spec",
+    "flatten",
+    "load_spec",
+    "parse_spec",
+    "shipped_specs",
+    "studies_dir",
+]
+
 #: Axes that choose the preset itself (J19 Table 1: regime x size) and its h_i / d_p.
 PRESET_AXES = ("regime", "size", "resolution")
 #: The axis that chooses how a member is run, not what is simulated: its `collapse run --engine`.

@@ -27,6 +27,8 @@ from cfdem_collapse.study.folder import MemberState  # noqa: E402
 from cfdem_collapse.study.metrics import difference_to_reference  # noqa: E402
 from cfdem_collapse.study.similarity import Run, finished_runs  # noqa: E402
 
+__all__ = ["AXIS", "analyze", "draw", "groups", "table"]
+
 AXIS = "particles.youngs_modulus"
 
 

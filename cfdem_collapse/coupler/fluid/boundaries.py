@@ -18,6 +18,8 @@ from enum import IntEnum
 
 import numpy as np
 
+__all__ = ["BC", "Boundaries", "FaceKind", "Inlet", "Outlet", "PATCH_NAMES", "Periodic", "Vec3", "Wall"]
+
 Vec3 = tuple[float, float, float]
 
 

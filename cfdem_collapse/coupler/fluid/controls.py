@@ -19,6 +19,8 @@ from typing import Any, cast
 
 from foamlib import FoamFile
 
+__all__ = ["Convergence", "SolverControls", "TIGHT", "from_fv_solution"]
+
 
 @dataclass(frozen=True)
 class Convergence:

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["difference_to_cells", "difference_to_faces", "end_slab", "face_shapes", "to_cells", "to_faces"]
+
 
 def _along(x: np.ndarray, ax: int) -> np.ndarray:
     return np.moveaxis(x, ax, 0)

@@ -28,6 +28,28 @@ import scipy.sparse as sp
 
 from .boundaries import FaceKind
 
+__all__ = [
+    "GridInfo",
+    "NO_BOUNDARY",
+    "Stencil",
+    "add_direction",
+    "apply_stencil",
+    "as_csr",
+    "cells_to_faces",
+    "continuity_residual",
+    "correct_velocity",
+    "face_conductance",
+    "jacobi",
+    "neighbour_table",
+    "new_stencil",
+    "off_diagonal_solve",
+    "outlet_zero_gradient",
+    "pressure_rhs",
+    "pressure_stencil",
+    "residual_and_norm_factor",
+    "subtract_pressure_gradient",
+]
+
 PERIODIC, WALL, INLET, OUTLET = int(FaceKind.PERIODIC), int(FaceKind.WALL), int(FaceKind.INLET), int(FaceKind.OUTLET)
 
 #: Convection schemes (fvSchemes div(phi,U)): Gauss linear, Gauss upwind, Gauss limitedLinearV 1 (component-wise).

@@ -15,6 +15,8 @@ from foamlib import FoamFieldFile, FoamFile
 
 from .boundaries import BC, PATCH_NAMES, Boundaries, Inlet, Outlet, Periodic, Wall
 
+__all__ = ["DIMENSIONS", "blockmesh_dict", "write_field"]
+
 #: Vertex quadruples of each patch of the single hex block (0 1 2 3 4 5 6 7), outward normals.
 _PATCH_FACES = {
     "left": (0, 4, 7, 3),

@@ -18,6 +18,8 @@ from .boundaries import Boundaries, Inlet, Outlet, Wall
 from .controls import TIGHT, SolverControls
 from .pressure import PressureSolver
 
+__all__ = ["FluidSolver", "MAX_JACOBI_SWEEPS", "SCHEMES", "StepReport"]
+
 if TYPE_CHECKING:
     from cfdem_collapse.coupler.settings import CouplingSettings
 

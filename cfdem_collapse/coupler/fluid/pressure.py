@@ -34,6 +34,8 @@ import numpy as np
 from .controls import Convergence
 from .kernels import Stencil, _neighbour_sum, neighbour_table, residual_and_norm_factor
 
+__all__ = ["Hierarchy", "MAX_COARSE_CELLS", "PRE_SWEEPS", "PressureSolver", "finest", "new_hierarchy", "pcg", "rebuild"]
+
 #: The coarsest level is solved directly once it has at most this many cells.
 MAX_COARSE_CELLS = 128
 #: Gauss-Seidel sweeps before (forward) and after (backward) each coarse-grid correction.
