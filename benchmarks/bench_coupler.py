@@ -42,7 +42,7 @@ import numpy as np
 
 from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.case.render import render_case
-from cfdem_collapse.coupler.engine import FLUID_PLACEMENT_ENV, OVERLAP_ENV, SPLIT_PREFIX
+from cfdem_collapse.coupler.engine import FLUID_PLACEMENT_ENV, OVERLAP_ENV, SPLIT_PREFIX, FluidPlacement
 from cfdem_collapse.scene import presets
 
 COLLAPSE = str(Path(sys.executable).with_name("collapse"))
@@ -114,7 +114,7 @@ def measure(resolution: int, cfd_steps: int, root: Path, parallel: bool) -> dict
     collapse_run(dry)
     row["split"], row["dem_only"] = split_of(coupled, cfd_steps), dem_ms(dry, cfd_steps)
     if parallel:
-        for placement in ("replicated", "root"):
+        for placement in (FluidPlacement.REPLICATED, FluidPlacement.ROOT):
             collapse_run(coupled, "--engine", "builtin", "--np", "2", env={FLUID_PLACEMENT_ENV: placement})
             row[f"np2_{placement}"] = split_of(coupled, cfd_steps)
         collapse_run(dry, "--np", "2")

@@ -51,6 +51,7 @@ import sys
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -71,7 +72,7 @@ from cfdem_collapse.scene.definition import ContinuityForm, ModelType, Scene
 __all__ = [
     "Coupler",
     "CouplingState",
-    "FLUID_PLACEMENTS",
+    "FluidPlacement",
     "FLUID_PLACEMENT_ENV",
     "OVERLAP_ENV",
     "OVERLAP_MODES",
@@ -92,7 +93,15 @@ __all__ = [
 #: h_i = 30 d_p on 2 ranks: 40.50 ms (root) and 40.51 ms (replicated) per coupling step on a quiet
 #: 2-core machine (479 and 508 ms when other jobs shared the cores).
 FLUID_PLACEMENT_ENV = "CFDEM_COLLAPSE_FLUID"
-FLUID_PLACEMENTS = ("root", "replicated")
+
+
+class FluidPlacement(StrEnum):
+    """Where the fluid is solved on several ranks ($CFDEM_COLLAPSE_FLUID; the first is the default)."""
+
+    ROOT = "root"
+    REPLICATED = "replicated"
+
+
 #: Whether the fluid step runs beside LIGGGHTS' next couplingInterval (default first): "on" or "off"
 #: (after the exchange, then the DEM: cfdemSolverPiso's sequential order). Same results either way.
 OVERLAP_ENV = "CFDEM_COLLAPSE_OVERLAP"
@@ -336,10 +345,13 @@ def run(case: Path) -> None:
     ready = compile_kernels()  # from numba's cache once `make setup` has filled it
     if rank0:
         print(f"numba kernels compiled or loaded in {ready:.1f} s", flush=True)
-    placement = os.environ.get(FLUID_PLACEMENT_ENV, FLUID_PLACEMENTS[0])
-    if placement not in FLUID_PLACEMENTS:
-        raise SystemExit(f"{FLUID_PLACEMENT_ENV} = {placement!r}: choose one of {'|'.join(FLUID_PLACEMENTS)}")
-    on_root = placement == "root" and comm.size > 1
+    try:
+        placement = FluidPlacement(os.environ.get(FLUID_PLACEMENT_ENV, FluidPlacement.ROOT))
+    except ValueError:
+        raise SystemExit(
+            f"{FLUID_PLACEMENT_ENV} = {os.environ[FLUID_PLACEMENT_ENV]!r}: choose one of {'|'.join(FluidPlacement)}"
+        ) from None
+    on_root = placement is FluidPlacement.ROOT and comm.size > 1
     overlap = os.environ.get(OVERLAP_ENV, OVERLAP_MODES[0])
     if overlap not in OVERLAP_MODES:
         raise SystemExit(f"{OVERLAP_ENV} = {overlap!r}: choose one of {'|'.join(OVERLAP_MODES)}")

@@ -110,6 +110,19 @@ def _liggghts_argv(n_procs: int, script: str) -> list[str]:
     return [*_mpi_launcher(n_procs), "stdbuf", "-oL", _which("liggghts", _LIGGGHTS_HINT), "-in", script]
 
 
+def _packing_to_resume(case: Path) -> bool:
+    """Whether a resume goes on with the packing (it has not finished); RunError where it has no checkpoint
+    to go on from (a case that has not run, or a packing killed before its first rest check)."""
+    if not _packing_pending(case):
+        return False
+    if not CasePaths(case).packing_checkpoint.exists():
+        raise RunError(
+            f"{case}: nothing to resume (the packing has no {CasePaths(case).packing_checkpoint.name} yet): run "
+            "without --resume, or with --force if a run was interrupted"
+        )
+    return True
+
+
 def _packing_pending(case: Path) -> bool:
     """Whether the case's packing run has yet to write its restart file."""
     return not CasePaths(case).packing.exists()
@@ -140,7 +153,7 @@ def liggghts_commands(case: Path, scene: Scene, n_procs: int, resume: bool) -> l
     commands = _packing(case, scene, n_procs)
     dem = case / "DEM"
     run = _liggghts_argv(n_procs, "in.liggghts_run")
-    if resume and not commands:
+    if resume and not _packing_to_resume(case):
         restart = latest_restart(case)
         if restart is None:
             raise RunError(f"{case}: nothing to resume (no restart file in {RESTART_DIR}); run without --resume")
@@ -189,7 +202,7 @@ def _resume_env(case: Path, resume: bool) -> dict[str, str]:
     """The environment that makes a coupled run start from its newest write time with its DEM checkpoint
     (`checkpoints`; a cfdemSolverPiso run's, one its log has passed), else {} (also where the resumed run is
     still in its packing: the coupled run then starts from it)."""
-    if not resume or _packing_pending(case):
+    if not resume or _packing_to_resume(case):
         return {}
     if resume_point(case, solver_horizon(case)) is None:
         raise RunError(

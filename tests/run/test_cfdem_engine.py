@@ -1,7 +1,8 @@
 """`collapse run --engine cfdem`: the command sequence up to cfdemSolverPiso's launch, and the errors.
 
-These run whether or not CFDEMcoupling is built (`make cfdem`): each hides the build (an empty
-$CFDEM_PREFIX, PATH without cfdemSolverPiso) where it needs the not-built path. The real solver's
+These run whether or not CFDEMcoupling is built (`make cfdem`): the sequences and refusals with the build or
+without it; the three that need the not-built path hide the build (`no_cfdem`: an empty $CFDEM_PREFIX, PATH
+without cfdemSolverPiso). The real solver's
 runs are in test_cfdem_runs.py. What is checked: the printed sequence is complete and consistent with
 the rendered case (decomposition, processor grids, mpirun), and the errors are clear.
 """
@@ -26,7 +27,7 @@ from cfdem_collapse.scene import presets
 pytestmark = pytest.mark.solver
 
 
-@pytest.fixture(autouse=True)
+@pytest.fixture
 def no_cfdem(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> dict[str, str]:
     """The environment of a machine without CFDEMcoupling: an empty build prefix, no solver on PATH."""
     empty = tmp_path / "no-cfdem"
@@ -55,7 +56,7 @@ def test_serial_sequence(tmp_path: Path) -> None:
     steps = [re.search(r"&& (.*)\)$", line).group(1) for line in lines[1:]]
     assert steps[0] == "blockMesh" and steps[1] == "checkMesh"
     assert steps[2].endswith("liggghts -in in.liggghts_init")
-    assert steps[3] == "cfdemSolverPiso"
+    assert steps[3].endswith("cfdemSolverPiso")  # by name, or the build's path (and its environment) where built
     assert len(steps) == 4 and not any("mpirun" in s or "decomposePar" in s for s in steps)
 
 
@@ -68,7 +69,7 @@ def test_parallel_sequence_matches_decomposition(tmp_path: Path) -> None:
         "checkMesh",
         "-np 2 stdbuf -oL",
         "decomposePar",
-        "-np 2 cfdemSolverPiso -parallel",
+        "cfdemSolverPiso -parallel",
         "reconstructPar -noLagrangian",
     ]
     positions = [text.index(fragment) for fragment in order]
@@ -97,11 +98,13 @@ def test_missing_solver_names_the_build_and_alternative(tmp_path: Path, no_cfdem
     assert "make cfdem" in result.stderr and "--engine builtin" in result.stderr
 
 
-def test_auto_runs_the_builtin_coupler_without_a_build(tmp_path: Path) -> None:
+def test_auto_runs_the_builtin_coupler_without_a_build(tmp_path: Path, no_cfdem: dict[str, str]) -> None:
     assert dry_run(rendered(tmp_path, 1), "--engine", "auto")[0] == "engine: builtin"
 
 
-def test_an_unfinished_build_is_refused_with_how_to_finish_it(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_an_unfinished_build_is_refused_with_how_to_finish_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, no_cfdem: dict[str, str]
+) -> None:
     prefix = tmp_path / "half-built"
     (prefix / "bin").mkdir(parents=True)
     (prefix / "bin" / SOLVER).write_text("")  # the build stopped before writing its stamp
@@ -118,9 +121,10 @@ def test_processor_count_is_the_scenes(tmp_path: Path) -> None:
 
 
 def test_resume_needs_a_checkpoint(tmp_path: Path) -> None:
+    """A case that has not run has nothing to resume: not even the packing's checkpoint."""
     result = CliRunner().invoke(app, ["run", str(rendered(tmp_path, 1)), "--engine", "cfdem", "--dry-run", "--resume"])
     assert result.exit_code == 2
-    assert "nothing to resume" in result.output and "liggghts.restartCFDEM" in result.output
+    assert "nothing to resume" in result.output and "packing.checkpoint" in result.output
 
 
 def test_dry_scene_refuses_cfdem(tmp_path: Path) -> None:
