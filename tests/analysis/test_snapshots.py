@@ -8,6 +8,7 @@ No X server is used: the tests run with DISPLAY removed, and VTK must not try X.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -69,8 +70,15 @@ def test_dry_snapshots_png_has_four_panels(dry_collapse: Path) -> None:
 # --- fluid on the mid-plane -------------------------------------------------------
 
 
+class CavityCase(NamedTuple):
+    """The lid-driven pimpleFoam case with its dumped grains, and its scene."""
+
+    case: Path
+    scene: Scene
+
+
 @pytest.fixture(scope="module")
-def cavity(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Scene]:
+def cavity(tmp_path_factory: pytest.TempPathFactory) -> CavityCase:
     """pimpleFoam under a lid on the IM preset's 15 x 8 x 5 mesh (binary, decomposed on 2 ranks and not
     reconstructed, as a parallel coupled run leaves it), and eight resting grains dumped by LIGGGHTS."""
     root = tmp_path_factory.mktemp("cavity")
@@ -81,11 +89,11 @@ def cavity(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Scene]:
         root / "rendered", root / "case", write_format="binary", n_procs=2, dt=dt, n_steps=CFD_STEPS, write_every=1
     )
     resting_grain_dumps(case / DUMP_DIR, scene.dt, DEM_PER_CFD, DEM_PER_CFD * CFD_STEPS)
-    return case, scene
+    return CavityCase(case, scene)
 
 
-def test_mid_plane_is_the_middle_cell_layer(cavity: tuple[Path, Scene]) -> None:
-    case, scene = cavity
+def test_mid_plane_is_the_middle_cell_layer(cavity: CavityCase) -> None:
+    case, scene = cavity.case, cavity.scene
     shots = snapshots.snapshots(case, scene)
     assert len(shots) == 4 and all(s.fluid is not None for s in shots)
     cfd = foam_fields.cfd_dir(case)
@@ -109,15 +117,15 @@ def test_mid_plane_is_the_middle_cell_layer(cavity: tuple[Path, Scene]) -> None:
     assert np.all(np.diff(fastest) > 0) and snapshots.arrow_reference(shots) == fastest[-1]
 
 
-def test_frame_without_cfd_time_gets_no_fluid(cavity: tuple[Path, Scene]) -> None:
-    case, scene = cavity
+def test_frame_without_cfd_time_gets_no_fluid(cavity: CavityCase) -> None:
+    case, scene = cavity.case, cavity.scene
     t0, t1 = (t.time for t in foam_fields.foam_times(foam_fields.cfd_dir(case))[1:3])
     planes = snapshots.fluid_at(case, scene, [t0, (t0 + t1) / 2])
     assert planes[0] is not None and planes[1] is None
 
 
-def test_arrows_are_drawn_without_x(cavity: tuple[Path, Scene], tmp_path: Path, capfd: pytest.CaptureFixture) -> None:
-    case, scene = cavity
+def test_arrows_are_drawn_without_x(cavity: CavityCase, tmp_path: Path, capfd: pytest.CaptureFixture) -> None:
+    case, scene = cavity.case, cavity.scene
     shots = snapshots.snapshots(case, scene)
     with_fluid = read_png(snapshots.draw(shots, scene, tmp_path / "fluid.png"))
     dry = [snapshots.Snapshot(s.picked, None) for s in shots]

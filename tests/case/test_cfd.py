@@ -16,6 +16,7 @@ import os
 import re
 import subprocess
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
 
@@ -140,23 +141,31 @@ def vector(text: str) -> tuple[float, ...]:
     return tuple(float(x) for x in words(text))
 
 
+class RenderedCase(NamedTuple):
+    """A rendered, meshed case: its scene, its folder and the files rendered."""
+
+    scene: Scene
+    folder: Path
+    files: list[Path]
+
+
 @pytest.fixture(scope="module", params=FLUID_PRESETS, ids=lambda p: f"{p[0]}-{p[1]}-{p[2]}")
-def case(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> tuple[Scene, Path, list[Path]]:
+def case(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> RenderedCase:
     """A rendered and meshed case of one fluid preset: (scene, case_dir, rendered paths)."""
     regime, size, model_type = request.param
     scene = presets.preset(regime, size, RESOLUTION).replace(fluid={"model_type": model_type})
     case_dir = tmp_path_factory.mktemp(f"{regime}-{size}-{model_type}")
     paths = render_cfd(scene, case_dir)
     foam(case_dir / "CFD", "blockMesh")
-    return scene, case_dir, paths
+    return RenderedCase(scene, case_dir, paths)
 
 
 # --- every dictionary is valid OpenFOAM -----------------------------------------
 
 
 @pytest.mark.solver
-def test_every_rendered_dictionary_parses(case: tuple[Scene, Path, list[Path]]) -> None:
-    scene, case_dir, paths = case
+def test_every_rendered_dictionary_parses(case: RenderedCase) -> None:
+    case_dir, paths = case.folder, case.files
     cfd = case_dir / "CFD"
     dictionaries = [p for p in paths if cfd in p.parents]
     expected = {f"0/{f}" for f in FIELDS} | {
@@ -179,8 +188,8 @@ def test_every_rendered_dictionary_parses(case: tuple[Scene, Path, list[Path]]) 
 
 
 @pytest.mark.solver
-def test_scripts_are_executable_bash(case: tuple[Scene, Path, list[Path]]) -> None:
-    _, case_dir, paths = case
+def test_scripts_are_executable_bash(case: RenderedCase) -> None:
+    case_dir, paths = case.folder, case.files
     for name in ("Allrun", "Allrun.parallel"):
         script = case_dir / name
         assert script in paths and os.access(script, os.X_OK)
@@ -190,7 +199,7 @@ def test_scripts_are_executable_bash(case: tuple[Scene, Path, list[Path]]) -> No
         for forbidden in ("cleanCFDEMcase", "rm ", "-force", "read "):
             assert forbidden not in text, f"{name} contains {forbidden!r}"
     parallel = (case_dir / "Allrun.parallel").read_text()
-    n = case[0].numerics.n_procs
+    n = case.scene.numerics.n_procs
     steps = [
         "(cd CFD && blockMesh)",
         "in.liggghts_init",
@@ -207,8 +216,8 @@ def test_scripts_are_executable_bash(case: tuple[Scene, Path, list[Path]]) -> No
 
 
 @pytest.mark.solver
-def test_control_dict_time_stepping(case: tuple[Scene, Path, list[Path]]) -> None:
-    scene, case_dir, _ = case
+def test_control_dict_time_stepping(case: RenderedCase) -> None:
+    scene, case_dir = case.scene, case.folder
     cfd = case_dir / "CFD"
     n = scene.numerics.coupling_interval
     delta_t = float(value(cfd, "system/controlDict", "deltaT"))
@@ -236,8 +245,8 @@ def test_control_dict_time_stepping(case: tuple[Scene, Path, list[Path]]) -> Non
 
 
 @pytest.mark.solver
-def test_coupling_properties_mandatory_keywords(case: tuple[Scene, Path, list[Path]]) -> None:
-    scene, case_dir, _ = case
+def test_coupling_properties_mandatory_keywords(case: RenderedCase) -> None:
+    scene, case_dir = case.scene, case.folder
     cfd, file = case_dir / "CFD", "constant/couplingProperties"
     top = keywords(cfd, file)
     missing = [k for k in MANDATORY_TOP_LEVEL if k not in top]
@@ -272,8 +281,8 @@ def test_coupling_properties_mandatory_keywords(case: tuple[Scene, Path, list[Pa
 
 
 @pytest.mark.solver
-def test_coupling_pairing_rules(case: tuple[Scene, Path, list[Path]]) -> None:
-    scene, case_dir, _ = case
+def test_coupling_pairing_rules(case: RenderedCase) -> None:
+    scene, case_dir = case.scene, case.folder
     cfd, file = case_dir / "CFD", "constant/couplingProperties"
     ctx = cfd_plan(scene)
     model_type = value(cfd, file, "modelType").strip('"')
@@ -305,8 +314,8 @@ def test_coupling_pairing_rules(case: tuple[Scene, Path, list[Path]]) -> None:
 
 
 @pytest.mark.solver
-def test_liggghts_commands(case: tuple[Scene, Path, list[Path]]) -> None:
-    _, case_dir, _ = case
+def test_liggghts_commands(case: RenderedCase) -> None:
+    case_dir = case.folder
     cfd, file = case_dir / "CFD", "constant/liggghtsCommands"
     present = keywords(cfd, file)
     models = words(value(cfd, file, "liggghtsCommandModels"))
@@ -322,8 +331,8 @@ def test_liggghts_commands(case: tuple[Scene, Path, list[Path]]) -> None:
 
 
 @pytest.mark.solver
-def test_fluid_properties(case: tuple[Scene, Path, list[Path]]) -> None:
-    scene, case_dir, _ = case
+def test_fluid_properties(case: RenderedCase) -> None:
+    scene, case_dir = case.scene, case.folder
     cfd = case_dir / "CFD"
     assert scene.fluid is not None
     assert value(cfd, "constant/transportProperties", "transportModel") == "Newtonian"
@@ -339,8 +348,8 @@ def test_fluid_properties(case: tuple[Scene, Path, list[Path]]) -> None:
 
 
 @pytest.mark.solver
-def test_schemes_and_solution(case: tuple[Scene, Path, list[Path]]) -> None:
-    _, case_dir, _ = case
+def test_schemes_and_solution(case: RenderedCase) -> None:
+    case_dir = case.folder
     cfd = case_dir / "CFD"
     # fluxRequired p is mandatory: the solver never calls setFluxRequired (cfdemSolverPiso.C)
     assert "p" in keywords(cfd, "system/fvSchemes", "fluxRequired")
@@ -355,8 +364,8 @@ def test_schemes_and_solution(case: tuple[Scene, Path, list[Path]]) -> None:
 
 
 @pytest.mark.solver
-def test_mesh_is_the_scene_box(case: tuple[Scene, Path, list[Path]]) -> None:
-    scene, case_dir, _ = case
+def test_mesh_is_the_scene_box(case: RenderedCase) -> None:
+    scene, case_dir = case.scene, case.folder
     cfd = case_dir / "CFD"
     ctx = cfd_plan(scene)
     nx, ny, nz = ctx.nx, ctx.ny, ctx.nz
@@ -386,8 +395,8 @@ def test_mesh_is_the_scene_box(case: tuple[Scene, Path, list[Path]]) -> None:
 
 
 @pytest.mark.solver
-def test_fields_have_consistent_boundary_conditions(case: tuple[Scene, Path, list[Path]]) -> None:
-    _, case_dir, _ = case
+def test_fields_have_consistent_boundary_conditions(case: RenderedCase) -> None:
+    case_dir = case.folder
     cfd = case_dir / "CFD"
     for field, dims in FIELDS.items():
         path = f"0/{field}"

@@ -15,6 +15,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -39,8 +40,15 @@ def collapse(*args: str, env: dict[str, str] | None = None) -> None:
     assert result.returncode == 0, (result.stdout + result.stderr)[-3000:]
 
 
+class Packing(NamedTuple):
+    """A scene and the packing restart every run of the module starts from."""
+
+    scene: Scene
+    restart: Path
+
+
 @pytest.fixture(scope="module")
-def packed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Scene, Path]:
+def packed(tmp_path_factory: pytest.TempPathFactory) -> Packing:
     """The short soft IM scene and its packing restart (one pour for every run of the module)."""
     scene = presets.preset("inertial", "M", 6).replace(particles={"youngs_modulus": 2.5e6})  # soft: fewer steps
     scene = scene.replace(numerics={"end_time": CFD_STEPS * cfd_plan(scene).dt, "n_frames": 5})
@@ -50,12 +58,12 @@ def packed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Scene, Path]:
         ["liggghts", "-in", "in.liggghts_init"], cwd=case / "DEM", capture_output=True, text=True, timeout=600
     )
     assert packing.returncode == 0, packing.stdout[-2000:]
-    return scene, case / "DEM/post/packing.restart"
+    return Packing(scene, case / "DEM/post/packing.restart")
 
 
-def released(packed: tuple[Scene, Path], case: Path, n_ranks: int, env: dict[str, str] | None = None) -> Path:
+def released(packed: Packing, case: Path, n_ranks: int, env: dict[str, str] | None = None) -> Path:
     """`case` rendered from the packed scene, run on the built-in coupler with n_ranks and analysed."""
-    scene, restart = packed
+    scene, restart = packed.scene, packed.restart
     render_case(scene, case)
     (case / "DEM/post").mkdir(parents=True, exist_ok=True)
     shutil.copy(restart, case / "DEM/post/packing.restart")
@@ -71,14 +79,14 @@ def outputs(case: Path) -> dict[str, bytes]:
 
 
 @pytest.fixture(scope="module")
-def one_rank(packed: tuple[Scene, Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
+def one_rank(packed: Packing, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return released(packed, tmp_path_factory.mktemp("np1") / "case", 1)
 
 
 def test_collapse_on_two_ranks_keeps_every_grain_and_follows_one_rank(
-    packed: tuple[Scene, Path], one_rank: Path, tmp_path: Path
+    packed: Packing, one_rank: Path, tmp_path: Path
 ) -> None:
-    scene = packed[0]
+    scene = packed.scene
     cases = {1: one_rank, 2: released(packed, tmp_path / "np2", 2)}
     series = {n: pd.read_csv(case / "post/series.csv") for n, case in cases.items()}
     one, two = series[1], series[2]
@@ -99,7 +107,7 @@ def test_collapse_on_two_ranks_keeps_every_grain_and_follows_one_rank(
 
 
 def test_fluid_beside_the_dem_gives_the_sequential_order_bit_for_bit(
-    packed: tuple[Scene, Path], one_rank: Path, tmp_path: Path
+    packed: Packing, one_rank: Path, tmp_path: Path
 ) -> None:
     """The default run (the fluid step on its own thread while LIGGGHTS runs) against
     CFDEM_COLLAPSE_OVERLAP=off (cfdemSolverPiso's order, one after the other): the same dumps and fluid

@@ -32,6 +32,7 @@ from cfdem_collapse.output.foam_fields import foam_times, read_field
 from cfdem_collapse.run.cfdem_build import find_solver
 from cfdem_collapse.run.solver_env import foam_env
 from cfdem_collapse.scene import presets
+from cfdem_collapse.scene.definition import Scene
 from tests.conftest import foam, foam_header, granular_box, hertz, liggghts
 from tests.coupler.coupled_scenes import on_ranks, settle
 
@@ -82,8 +83,15 @@ def test_creeping_sphere_reaches_stokes_velocity(tmp_path: Path, buoyancy: bool)
     assert -vy[-1] == pytest.approx(stokes / 0.96, rel=0.02)
 
 
+class PackedCase(NamedTuple):
+    """A case whose packing the real LIGGGHTS has built, and its scene."""
+
+    case: Path
+    scene: Scene
+
+
 @pytest.fixture(scope="module")
-def settled_bed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:
+def settled_bed(tmp_path_factory: pytest.TempPathFactory) -> PackedCase:
     """The packing of a soft inertial column (IM at h_i = 6 d_p, E / 100), built by the real LIGGGHTS."""
     from cfdem_collapse.case.render import render_case
 
@@ -94,11 +102,11 @@ def settled_bed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]
         ["liggghts", "-in", "in.liggghts_init"], cwd=case / "DEM", capture_output=True, text=True, timeout=300
     )
     assert result.returncode == 0, result.stdout[-2000:]
-    return case, scene
+    return PackedCase(case, scene)
 
 
 @pytest.mark.parametrize("n_ranks", [1, 2])
-def test_settled_bed_stays_at_rest(settled_bed: tuple[Path, object], n_ranks: int) -> None:
+def test_settled_bed_stays_at_rest(settled_bed: PackedCase, n_ranks: int) -> None:
     """A packed column held by its gate in quiescent water: no spurious currents, buoyant weight on the supports.
 
     The grains are held where the dry packing left them (integration off), so
@@ -109,7 +117,7 @@ def test_settled_bed_stays_at_rest(settled_bed: tuple[Path, object], n_ranks: in
     """
     from cfdem_collapse.case.cfd import cfd_plan
 
-    case, scene = settled_bed
+    case, scene = settled_bed.case, settled_bed.scene
     ctx = cfd_plan(scene)
     bed = on_ranks(n_ranks, "gated_bed", case)
     assert bed["n_local_min"] > 0.3 * bed["n_grains"] / n_ranks

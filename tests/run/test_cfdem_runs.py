@@ -15,6 +15,7 @@ import signal
 import subprocess
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -84,14 +85,21 @@ def run_and_analyze(case: Path, *extra: str) -> pd.DataFrame:
     return pd.read_csv(case / "post/series.csv")
 
 
+class AnalysedRun(NamedTuple):
+    """A finished case and its post/series.csv."""
+
+    case: Path
+    series: pd.DataFrame
+
+
 @pytest.fixture(scope="module")
-def serial(packing: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, pd.DataFrame]:
+def serial(packing: Path, tmp_path_factory: pytest.TempPathFactory) -> AnalysedRun:
     case = prepared(tmp_path_factory.mktemp("serial") / "IM", packing)
-    return case, run_and_analyze(case, "--engine", "cfdem")
+    return AnalysedRun(case, run_and_analyze(case, "--engine", "cfdem"))
 
 
-def test_serial_run_is_a_collapse(serial: tuple[Path, pd.DataFrame]) -> None:
-    case, series = serial
+def test_serial_run_is_a_collapse(serial: AnalysedRun) -> None:
+    case, series = serial.case, serial.series
     manifest = json.loads((case / "manifest.json").read_text())
     assert manifest["engine"] == "cfdem" and manifest["status"] == "finished"
     assert "OPENFOAM=1912" in manifest["versions"]["openfoam"]
@@ -110,7 +118,7 @@ def test_serial_run_is_a_collapse(serial: tuple[Path, pd.DataFrame]) -> None:
     assert all((case / checkpoint_at(t)).is_file() for t in series["t"].iloc[1:])
 
 
-def test_two_ranks_follow_one(serial: tuple[Path, pd.DataFrame], packing: Path, tmp_path: Path) -> None:
+def test_two_ranks_follow_one(serial: AnalysedRun, packing: Path, tmp_path: Path) -> None:
     """decomposePar, mpirun -np 2 cfdemSolverPiso -parallel, reconstructPar: the same collapse as one rank
     (not bitwise: the ranks sum the contacts and the cell fields in another order)."""
     case = prepared(tmp_path / "IM2", packing, n_procs=2)
@@ -119,7 +127,7 @@ def test_two_ranks_follow_one(serial: tuple[Path, pd.DataFrame], packing: Path, 
     names = [c["name"] for c in manifest["commands"]]
     assert names[-3:] == ["decomposePar", "cfdemSolverPiso", "reconstructPar"]
     assert (case / "CFD/processor1").is_dir()
-    one = serial[1]
+    one = serial.series
     assert series["n_p"].iloc[-1] == one["n_p"].iloc[-1]
     d_p = short_scene().d_p
     assert np.abs(series["x_f"] - one["x_f"]).max() < 0.5 * d_p
@@ -127,9 +135,7 @@ def test_two_ranks_follow_one(serial: tuple[Path, pd.DataFrame], packing: Path, 
     assert e2.iloc[-1] == pytest.approx(e1.iloc[-1], rel=0.1)
 
 
-def test_interrupted_run_resumes_from_cfdem_checkpoint(
-    serial: tuple[Path, pd.DataFrame], packing: Path, tmp_path: Path
-) -> None:
+def test_interrupted_run_resumes_from_cfdem_checkpoint(serial: AnalysedRun, packing: Path, tmp_path: Path) -> None:
     case = prepared(tmp_path / "IM", packing)
     process = interruptible(
         [str(COLLAPSE), "run", str(case), "--engine", "cfdem"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
@@ -151,14 +157,14 @@ def test_interrupted_run_resumes_from_cfdem_checkpoint(
     resumed = [c for c in manifest["commands"] if c["name"] == "cfdemSolverPiso"][-1]
     first = re.search(r"^Time = (\S+)", Path(resumed["log"]).read_text(), re.M)
     assert first is not None and float(first.group(1)) > written  # it went on from the last write, not from 0
-    one = serial[1]
+    one = serial.series
     assert len(series) == len(one) and series["n_p"].iloc[-1] == one["n_p"].iloc[-1]
     # the restart carries the grains exactly and the fluid to its 10 written digits
     assert np.abs(series["x_f"] - one["x_f"]).max() < 0.25 * short_scene().d_p
 
 
 def test_killed_while_writing_a_time_resumes_from_the_write_before(
-    serial: tuple[Path, pd.DataFrame], packing: Path, tmp_path: Path
+    serial: AnalysedRun, packing: Path, tmp_path: Path
 ) -> None:
     """SIGKILL after the second write time; then the state a kill during cfdemSolverPiso's write of its newest
     time t leaves is made from that real output: t's U cut, the log ending in step t. --resume passes t over
@@ -186,7 +192,7 @@ def test_killed_while_writing_a_time_resumes_from_the_write_before(
     series = run_and_analyze(case, "--engine", "cfdem", "--resume")
     assert json.loads((case / "manifest.json").read_text())["status"] == "finished"
     assert len(list((case / ARCHIVE).glob(f"*/CFD/{newest.fields.name}/U"))) == 1  # set aside, not overwritten
-    one = serial[1]
+    one = serial.series
     assert len(series) == len(one) and series["n_p"].iloc[-1] == one["n_p"].iloc[-1]
     assert np.abs(series["x_f"] - one["x_f"]).max() < 0.25 * short_scene().d_p
 

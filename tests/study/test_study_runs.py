@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import pandas as pd
 import pytest
@@ -59,8 +60,16 @@ def finished(study: Path) -> set[str]:
     return {m for m in VALID if manifest(study, m).get("status") == "finished"}
 
 
+class LocalStudy(NamedTuple):
+    """The study folder, the manifests of the members finished before the interruption, the second run's output."""
+
+    folder: Path
+    before: dict
+    output: str
+
+
 @pytest.fixture(scope="module")
-def local_study(mini_spec: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict, str]:
+def local_study(mini_spec: Path, tmp_path_factory: pytest.TempPathFactory) -> LocalStudy:
     """The study run locally with --jobs 2 (on 2 cores), stopped by SIGINT while members pack, then run again.
 
     Returns the study folder, the manifests of the members that had finished before the interruption, and
@@ -86,11 +95,11 @@ def local_study(mini_spec: Path, tmp_path_factory: pytest.TempPathFactory) -> tu
     assert "interrupted" in states.values(), states
     second = collapse("study", "run", str(mini_spec), "--out", str(study), "--jobs", JOBS)
     assert second.returncode == 1, second.stderr  # 1: the invalid member is listed as a problem
-    return study, before, second.stdout + second.stderr
+    return LocalStudy(study, before, second.stdout + second.stderr)
 
 
-def test_interrupted_study_resumes_only_unfinished(local_study: tuple[Path, dict, str]) -> None:
-    study, before, output = local_study
+def test_interrupted_study_resumes_only_unfinished(local_study: LocalStudy) -> None:
+    study, before, output = local_study.folder, local_study.before, local_study.output
     assert f"{len(VALID) - len(before)} to run" in output
     assert finished(study) == set(VALID)
     for member, data in before.items():  # finished members were not run again
@@ -103,8 +112,8 @@ def test_interrupted_study_resumes_only_unfinished(local_study: tuple[Path, dict
     assert any((study / "members" / m / "archive").exists() for m in rerun)
 
 
-def test_invalid_member_is_reported_and_others_finish(local_study: tuple[Path, dict, str]) -> None:
-    study, _, output = local_study
+def test_invalid_member_is_reported_and_others_finish(local_study: LocalStudy) -> None:
+    study, output = local_study.folder, local_study.output
     assert f"{INVALID}: invalid: column.h_i = 100.0" in output
     table = pd.read_csv(study / "study.csv").set_index("id")
     assert table.loc[INVALID, "state"] == "invalid"
@@ -112,8 +121,8 @@ def test_invalid_member_is_reported_and_others_finish(local_study: tuple[Path, d
     assert not (study / "members" / INVALID).exists()
 
 
-def test_metrics_are_physical(local_study: tuple[Path, dict, str]) -> None:
-    study, _, _ = local_study
+def test_metrics_are_physical(local_study: LocalStudy) -> None:
+    study = local_study.folder
     table = pd.read_csv(study / "study.csv").set_index("id").loc[VALID]
     assert (table["runout"] > 0.3).all() and (table["top"] < 0).all()  # the column spread and fell
     assert ((table["peak_Ekx_p"] > 0) & (table["peak_Ekx_p"] < 1)).all()  # bounded by E_0
@@ -128,9 +137,9 @@ def test_metrics_are_physical(local_study: tuple[Path, dict, str]) -> None:
 
 
 def test_accuracy_and_fidelity_choose_the_cheapest_member_within_the_tolerance(
-    local_study: tuple[Path, dict, str],
+    local_study: LocalStudy,
 ) -> None:
-    study, _, _ = local_study
+    study = local_study.folder
     analyzed = collapse("study", "analyze", str(study))
     assert analyzed.returncode == 0, analyzed.stderr
     assert "of FM-r6-E2.5e6-s1:" in analyzed.stdout or "no member is within 5%" in analyzed.stdout
@@ -156,7 +165,7 @@ def test_accuracy_and_fidelity_choose_the_cheapest_member_within_the_tolerance(
 
 
 def test_slurm_gives_the_local_numbers(
-    local_study: tuple[Path, dict, str], mini_spec: Path, slurm: dict[str, str], tmp_path: Path
+    local_study: LocalStudy, mini_spec: Path, slurm: dict[str, str], tmp_path: Path
 ) -> None:
     study = tmp_path / "mini"
     submitted = collapse("study", "run", str(mini_spec), "--out", str(study), "--executor", "slurm", "--no-wait",
@@ -180,7 +189,7 @@ def test_slurm_gives_the_local_numbers(
     resumed = collapse("study", "run", str(mini_spec), "--out", str(study), "--executor", "slurm", env=slurm)
     assert "1 to run (slurm)" in resumed.stderr, resumed.stderr
     ours = pd.read_csv(study / "study.csv").set_index("id").loc[VALID, NUMBERS]
-    local = pd.read_csv(local_study[0] / "study.csv").set_index("id").loc[VALID, NUMBERS]
+    local = pd.read_csv(local_study.folder / "study.csv").set_index("id").loc[VALID, NUMBERS]
     pd.testing.assert_frame_equal(ours, local)
 
 
@@ -251,8 +260,8 @@ numerics.seed = 2
 SAME_RUNS = {"FM-r6-s1": "FM-r6-E2.5e6-s1", "FM-r6-s2": "FM-r6-E2.5e6-s2"}
 
 
-def test_a_study_copies_the_runs_another_study_made(local_study: tuple[Path, dict, str], tmp_path: Path) -> None:
-    source = local_study[0]
+def test_a_study_copies_the_runs_another_study_made(local_study: LocalStudy, tmp_path: Path) -> None:
+    source = local_study.folder
     spec = tmp_path / "reuse.toml"
     spec.write_text(REUSE_SPEC + "\n[[members]]\nnumerics.seed = 4\n")
     dry = collapse("study", "run", str(spec), "--out", str(tmp_path / "dry"), "--reuse", str(source), "--dry-run")
@@ -313,11 +322,11 @@ def test_a_study_waits_for_the_same_run_another_study_is_making(tmp_path: Path) 
     assert not (waiting / "logs" / f"{member}.claim").exists()
 
 
-def test_stiffness_compares_each_member_with_the_stiff_one_of_its_seed(local_study: tuple[Path, dict, str]) -> None:
+def test_stiffness_compares_each_member_with_the_stiff_one_of_its_seed(local_study: LocalStudy) -> None:
     from cfdem_collapse.study import stiffness
     from cfdem_collapse.study.execute import open_study, states
 
-    study = local_study[0]
+    study = local_study.folder
     current = states(open_study(study))
     rows = stiffness.table(study, current, pd.read_csv(study / "study.csv")).set_index("id")
     pairs = {"FM-r6-E2.5e6-s1": "FM-r6-E5e6-s1", "FM-r6-E2.5e6-s2": "FM-r6-E5e6-s2"}  # same seed, E halved
