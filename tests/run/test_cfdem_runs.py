@@ -24,7 +24,7 @@ from foamlib import FoamFile
 
 from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.case.checkpoints import checkpoint_at, resume_point
-from cfdem_collapse.case.paths import ARCHIVE, CFDEM_CHECKPOINT, PACKING
+from cfdem_collapse.case.paths import ARCHIVE, PACKING
 from cfdem_collapse.case.render import render_case
 from cfdem_collapse.run.cfdem_build import SOLVER, find_solver
 from cfdem_collapse.run.engines import solver_horizon
@@ -174,8 +174,13 @@ def test_killed_while_writing_a_time_resumes_from_the_write_before(
     process = subprocess.Popen(
         [str(COLLAPSE), "run", str(case), "--engine", "cfdem"], start_new_session=True, stderr=subprocess.PIPE
     )
+
+    def two_whole_writes() -> bool:  # a checkpoint can exist before its time folder is written: count whole ones
+        newest = resume_point(case)
+        return newest is not None and resume_point(case, newest.time) is not None
+
     deadline = time.time() + 300
-    while len(list((case / "DEM/post/restart").glob(f"{CFDEM_CHECKPOINT.name}_*"))) < 2 and time.time() < deadline:
+    while not two_whole_writes() and process.poll() is None and time.time() < deadline:
         time.sleep(0.1)
     kill(process)
     newest = resume_point(case)
