@@ -73,6 +73,7 @@ nav:
           - drift_width: results/drift_width.md
           - drift_packing: results/drift_packing.md
           - drift_base: results/drift_base.md
+          - packing_range: results/packing_range.md
   - Benchmarks: benchmarks.md
   - Contributing: contributing.md
   - API: api.md
