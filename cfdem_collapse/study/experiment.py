@@ -1,9 +1,10 @@
 """A study's runs of Rondon et al. (2011) against the experiment's curves: experiment.csv and
 figures/experiment.png.
 
-The members are the scenes of `scene.rondon` (named rondon2011-<packing>-r<N>); the experiment's curves are the
-digitised ones in studies/data/rondon2011 (their README says where they come from). Times compare in units of
-t_V (`rondon.lab_time`), the front as Delta L / L_i = (x_f - L_i) / L_i, the base's excess pore pressure p_e in Pa
+The members are the scenes of `scene.rondon` (named rondon2011-<packing>-r<N>, -mu_lab appended for the
+experiment's viscosity); the experiment's curves are the digitised ones in studies/data/rondon2011 (their README
+says where they come from). Times compare in units of t_V, or in seconds for the experiment's viscosity
+(`rondon.lab_time`), the front as Delta L / L_i = (x_f - L_i) / L_i, the base's excess pore pressure p_e in Pa
 (`analysis.pore_pressure`; the column and the densities are the experiment's). Per member: the final runout and
 the time to 95% of it, each against the experiment's, and the extreme of p_e over the window the data covers
 (from 1.1 s on), which is positive under a loose column and negative under a dense one in the experiment.
@@ -29,12 +30,15 @@ from cfdem_collapse.study.collect import read_series  # noqa: E402
 from cfdem_collapse.study.folder import MemberState, State, member_dir  # noqa: E402
 from cfdem_collapse.study.spec import studies_dir  # noqa: E402
 
-__all__ = ["COMPARED_AT", "DATA", "RUN_NAME", "TRAVEL", "analyze", "compare", "experiment_curves", "simulated_curves"]
+__all__ = [
+    "COMPARED_AT", "DATA", "RUN_NAME", "TRAVEL", "analyze", "compare", "experiment_curves", "run_of",
+    "simulated_curves",
+]  # fmt: skip
 
 #: The experiment's curves (studies/data/rondon2011).
 DATA = "data/rondon2011"
 #: Scene names of the experiment's runs.
-RUN_NAME = re.compile(r"^rondon2011-(dense|loose)-r(\d+)$")
+RUN_NAME = re.compile(r"^rondon2011-(dense|loose)-r(\d+)(-mu_lab)?$")
 #: The fraction of the final runout whose time is compared (t_95).
 TRAVEL = 0.95
 #: The first time of the experiment's pressure series [s]: extremes are compared from there on.
@@ -51,14 +55,24 @@ def experiment_curves(packing: rondon.Packing) -> tuple[pd.DataFrame, pd.DataFra
     return front[["t_s", "delta_L_over_L_i"]], pressure[["t_s", "p_excess_Pa"]]
 
 
-def simulated_curves(study: Path, state: MemberState, packing: rondon.Packing) -> pd.DataFrame:
+def run_of(state: MemberState) -> tuple[rondon.Packing, int, rondon.Viscosity]:
+    """The packing, resolution and viscosity rule of a member, from its scene's name (RUN_NAME)."""
+    match = RUN_NAME.match(state.member.scene.name if state.member.scene else "")
+    if match is None:
+        raise ValueError(f"{state.member.id}: not a run of rondon2011 (its scene is not named like {RUN_NAME.pattern})")
+    viscosity = rondon.Viscosity.EXPERIMENT if match.group(3) else rondon.Viscosity.SIMILAR
+    return rondon.Packing(match.group(1)), int(match.group(2)), viscosity
+
+
+def simulated_curves(study: Path, state: MemberState) -> pd.DataFrame:
     """A member's t_s (the experiment's seconds), delta_L_over_L_i and p_excess_Pa."""
     scene = state.member.scene
     assert scene is not None
+    packing, _, viscosity = run_of(state)
     series = read_series(study, state.member)
     return pd.DataFrame(
         {
-            "t_s": [rondon.lab_time(t, scene, packing) for t in series["t"]],
+            "t_s": [rondon.lab_time(t, scene, packing, viscosity) for t in series["t"]],
             "delta_L_over_L_i": (series["x_f"] - scene.l_i) / scene.l_i,
             "p_excess_Pa": series["p_e"] if "p_e" in series else np.nan,
         }
@@ -80,10 +94,8 @@ def _extreme(t: pd.Series, p: pd.Series, packing: rondon.Packing) -> float:
 
 def compare(study: Path, state: MemberState) -> dict[str, Any]:
     """One member's row of experiment.csv."""
-    match = RUN_NAME.match(state.member.scene.name if state.member.scene else "")
-    assert match is not None
-    packing, resolution = rondon.Packing(match.group(1)), int(match.group(2))
-    sim = simulated_curves(study, state, packing)
+    packing, resolution, viscosity = run_of(state)
+    sim = simulated_curves(study, state)
     front, pressure = experiment_curves(packing)
     column = packed_column(member_dir(study, state.member.id))
     runout_sim, runout_exp = float(sim["delta_L_over_L_i"].iloc[-1]), float(front["delta_L_over_L_i"].iloc[-1])
@@ -91,6 +103,7 @@ def compare(study: Path, state: MemberState) -> dict[str, Any]:
         "id": state.member.id,
         "packing": packing.value,
         "resolution": resolution,
+        "viscosity": viscosity.value,
         "phi": column.phi if column else np.nan,
         "phi_experiment": rondon.SOLID_FRACTION[packing],
         "runout": runout_sim,
@@ -148,16 +161,17 @@ def _figure(study: Path, runs: list[MemberState], path: Path) -> Path:
         bottom.plot(pressure["t_s"], pressure["p_excess_Pa"], "ko", ms=4, label="experiment")
         mine = sorted((s for s in runs if f"-{packing.value}-" in s.member.id), key=lambda s: s.member.id)
         for shade, state in zip(np.linspace(0.6, 0.0, max(len(mine), 1)), mine, strict=False):
-            sim = simulated_curves(study, state, packing)
+            sim = simulated_curves(study, state)
             label = state.member.id.removeprefix("rondon2011-")
-            top.plot(sim["t_s"], sim["delta_L_over_L_i"], "-", color=str(shade), label=label)
-            bottom.plot(sim["t_s"], sim["p_excess_Pa"], "-", color=str(shade), label=label)
+            style = "--" if run_of(state)[2] is rondon.Viscosity.EXPERIMENT else "-"
+            top.plot(sim["t_s"], sim["delta_L_over_L_i"], style, color=str(shade), label=label)
+            bottom.plot(sim["t_s"], sim["p_excess_Pa"], style, color=str(shade), label=label)
         height = rondon.HEIGHT[packing] * 100
         top.set_title(f"{packing.value}: phi = {rondon.SOLID_FRACTION[packing]}, H = {height:g} cm", fontsize=9)
         top.set_ylabel(r"$\Delta L / L_i$")
         bottom.set_ylabel("$p_e$ at the base (Pa)")
         bottom.axhline(0.0, color="0.7", lw=0.6)
-        bottom.set_xlabel("t (s, the experiment's: equal t / t_V)")
+        bottom.set_xlabel("t (s, the experiment's: equal t / t_V; mu_lab: equal t)")
         top.legend(frameon=False, fontsize=7)
     save_figure(fig, path)
     plt.close(fig)

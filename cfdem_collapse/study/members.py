@@ -102,9 +102,11 @@ def _base_scene(spec: StudySpec, values: dict[str, Any]) -> tuple[Scene, int | N
     if base.scene_file is not None:
         return Scene.load(base.scene_file), None
     if base.experiment is not None:  # its scenes' names hold the run and the resolution
-        make, choices = EXPERIMENTS[base.experiment]
-        packing = values.get("packing", base.packing or choices[0])
-        return make(packing, values.get("resolution", base.resolution or presets.DEFAULT_RESOLUTION)), None
+        experiment = EXPERIMENTS[base.experiment]
+        chosen = {key: values.get(key, base.chosen.get(key, words[0])) for key, words in experiment.choices.items()}
+        return experiment.scene(
+            resolution=values.get("resolution", base.resolution or presets.DEFAULT_RESOLUTION), **chosen
+        ), None
     regime = values.get("regime", base.regime)
     size = values.get("size", base.size)
     resolution = values.get("resolution", base.resolution or presets.DEFAULT_RESOLUTION)

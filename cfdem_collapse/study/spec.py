@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import difflib
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -41,13 +42,15 @@ from typing import Any
 from cfdem_collapse.errors import SceneError, StudyError
 from cfdem_collapse.run.engines import Engine
 from cfdem_collapse.scene import presets, rondon
-from cfdem_collapse.scene.definition import accepts, field_types, type_name
+from cfdem_collapse.scene.definition import Scene, accepts, field_types, type_name
 
 __all__ = [
     "Base",
     "ENGINES",
     "ENGINE_AXIS",
     "EXPERIMENTS",
+    "EXPERIMENT_AXES",
+    "Experiment",
     "PRESET_AXES",
     "StudySpec",
     "find_spec",
@@ -58,11 +61,23 @@ __all__ = [
     "studies_dir",
 ]
 
+
+@dataclass(frozen=True)
+class Experiment:
+    """An experiment a base can be (`[base] experiment = NAME`): the function making a run's scene from its
+    resolution and its choices, and the words each choice takes (the first the default)."""
+
+    scene: Callable[..., Scene]
+    choices: dict[str, tuple[str, ...]]
+
+
+EXPERIMENTS = {
+    "rondon2011": Experiment(rondon.scene, {"packing": tuple(rondon.Packing), "viscosity": tuple(rondon.Viscosity)}),
+}
+#: The axes that choose an experiment's run (keys of some experiment's choices).
+EXPERIMENT_AXES = ("packing", "viscosity")
 #: Axes that choose the preset itself (J19 Table 1: regime x size) and its h_i / d_p, or an experiment's run.
-PRESET_AXES = ("regime", "size", "resolution", "packing")
-#: Experiments a base can be (`[base] experiment = NAME`): the function making a run's scene at a resolution, and
-#: the run's choices (the `packing` axis).
-EXPERIMENTS = {"rondon2011": (rondon.scene, tuple(rondon.Packing))}
+PRESET_AXES = ("regime", "size", "resolution", *EXPERIMENT_AXES)
 #: The axis that chooses how a member is run, not what is simulated: its `collapse run --engine`.
 ENGINE_AXIS = "engine"
 ENGINES = tuple(Engine)
@@ -72,14 +87,14 @@ _TOP_KEYS = {"name", "description", "reference", "engine", "base", "set", "axes"
 @dataclass(frozen=True)
 class Base:
     """What every member starts from: a preset (regime, size, resolution), an experiment's run (experiment,
-    packing, resolution) or a scene file."""
+    resolution and its choices, e.g. packing) or a scene file."""
 
     regime: str | None = None
     size: str | None = None
     resolution: int | None = None
     scene_file: Path | None = None
     experiment: str | None = None
-    packing: str | None = None
+    chosen: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -210,8 +225,8 @@ def _value_problems(values: list[tuple[str, str, Any]], base: Base) -> list[str]
         elif key in PRESET_AXES:
             if base.scene_file is not None:
                 problems.append(f"{where}: {key} chooses a preset, but [base] is the scene file {base.scene_file}")
-            elif (key == "packing") != (base.experiment is not None) and key != "resolution":
-                kind = "an experiment's run" if key == "packing" else "a preset"
+            elif (key in EXPERIMENT_AXES) != (base.experiment is not None) and key != "resolution":
+                kind = "an experiment's run" if key in EXPERIMENT_AXES else "a preset"
                 problems.append(f"{where}: {key} chooses {kind}, which [base] is not")
             else:
                 problems += _preset_problems(where, key, value, base.experiment)
@@ -224,9 +239,13 @@ def _value_problems(values: list[tuple[str, str, Any]], base: Base) -> list[str]
 
 def _preset_problems(where: str, key: str, value: Any, experiment: str | None = None) -> list[str]:
     """A preset key's value: a known regime or size, a resolution of at least MIN_RESOLUTION diameters, one of
-    the experiment's packings."""
-    if key == "packing":
-        choices = EXPERIMENTS[experiment][1] if experiment in EXPERIMENTS else ()
+    the experiment's choices (its packings, its viscosity rules)."""
+    if key in EXPERIMENT_AXES:
+        if experiment not in EXPERIMENTS:
+            return [f"{where}: {key} chooses an experiment's run, which [base] is not"]
+        choices = EXPERIMENTS[experiment].choices.get(key, ())
+        if not choices:
+            return [f"{where}: {experiment} has no choice {key!r}"]
         return [] if value in choices else [f"{where} = {value!r}: choose one of {'|'.join(choices)}"]
     if key == "resolution":
         if isinstance(value, bool) or not isinstance(value, int) or value < presets.MIN_RESOLUTION:
@@ -257,14 +276,14 @@ def _base(table: Any, origin: Path, problems: list[str]) -> Base:
             return Base()
         if set(table) & {"regime", "size", "scene"}:
             problems.append("[base] gives an experiment and a preset or scene; choose one")
-        for key in ("packing", "resolution"):
+        for key in ("resolution", *EXPERIMENT_AXES):
             if key in table:
                 problems += _preset_problems(f"base.{key}", key, table[key], name)
         resolution = table.get("resolution")
         return Base(
             experiment=name,
-            packing=table.get("packing"),
             resolution=resolution if isinstance(resolution, int) else None,
+            chosen={k: str(table[k]) for k in EXPERIMENT_AXES if k in table},
         )
     if "scene" in table:
         if set(table) & set(PRESET_AXES):

@@ -8,7 +8,7 @@ import pytest
 
 from cfdem_collapse.errors import StudyError
 from cfdem_collapse.scene import rondon, scaling
-from cfdem_collapse.scene.rondon import Packing
+from cfdem_collapse.scene.rondon import Packing, Viscosity
 from cfdem_collapse.scene.scaling import Regime
 from cfdem_collapse.study.experiment import experiment_curves
 from cfdem_collapse.study.members import expand
@@ -37,12 +37,34 @@ def test_the_scenes_keep_the_experiments_column_st_and_density_ratio(packing: Pa
     assert p.youngs_modulus == pytest.approx(0.01 * 2.5e8 * p.d_p / 1e-3)
 
 
+@pytest.mark.parametrize("packing", list(Packing))
+def test_the_experiments_liquid_keeps_its_viscosity_and_compares_in_seconds(packing: Packing) -> None:
+    """Viscosity.EXPERIMENT: the same grains and column as the similar scene, the experiment's mu (so St grows as
+    (d_p / 225 um)^1.5), LIQUID_TIME_SPAN seconds simulated and compared second for second."""
+    similar, liquid = rondon.scene(packing, 15), rondon.scene(packing, 15, Viscosity.EXPERIMENT)
+    assert liquid.name == f"rondon2011-{packing.value}-r15-mu_lab"
+    assert liquid.fluid is not None and liquid.fluid.mu_f == rondon.MU_LAB
+    assert liquid.particles == similar.particles and liquid.column == similar.column and liquid.domain == similar.domain
+    p, f = liquid.particles, liquid.fluid
+    growth = (p.d_p / rondon.D_LAB) ** 1.5
+    assert scaling.stokes_number(p.d_p, p.rho_p, f.rho_f, f.mu_f) == pytest.approx(LAB_ST * growth, rel=1e-12)
+    assert liquid.end_time == rondon.LIQUID_TIME_SPAN
+    assert rondon.lab_time(1.5, liquid, packing, Viscosity.EXPERIMENT) == 1.5
+    # the similar scene's t_V (~ mu h / d_p^2, mu ~ d_p^1.5) is (225 um / d_p)^0.5 of the experiment's
+    assert rondon.lab_time(1.5, similar, packing) == pytest.approx(1.5 * (p.d_p / rondon.D_LAB) ** 0.5, rel=1e-12)
+
+
 def test_the_shipped_spec_runs_both_columns_at_two_resolutions() -> None:
     members = expand(load_spec(find_spec("rondon2011")))
     assert [m.id for m in members] == [
         "rondon2011-dense-r15", "rondon2011-loose-r15", "rondon2011-dense-r20", "rondon2011-loose-r20",
     ]  # fmt: skip
     assert all(m.scene is not None and m.scene.column.solid_fraction is not None for m in members)
+    liquid = expand(load_spec(find_spec("rondon2011_liquid")))
+    assert [m.id for m in liquid] == ["rondon2011-dense-r15-mu_lab", "rondon2011-loose-r15-mu_lab"]
+    assert all(
+        m.scene is not None and m.scene.fluid is not None and m.scene.fluid.mu_f == rondon.MU_LAB for m in liquid
+    )
 
 
 @pytest.mark.parametrize(
@@ -52,6 +74,8 @@ def test_the_shipped_spec_runs_both_columns_at_two_resolutions() -> None:
         ('experiment = "rondon2011"\npacking = "medium"', "choose one of dense|loose"),
         ('experiment = "rondon2011"\nregime = "viscous"', "an experiment and a preset"),
         ('regime = "viscous"\nsize = "M"\n[axes]\npacking = ["dense"]', "chooses an experiment's run"),
+        ('experiment = "rondon2011"\nviscosity = "water"', "choose one of similar|experiment"),
+        ('regime = "viscous"\nsize = "M"\nviscosity = "experiment"', "chooses an experiment's run"),
     ],
 )
 def test_a_wrong_experiment_or_packing_is_refused(base: str, message: str, tmp_path: Path) -> None:
