@@ -97,6 +97,11 @@ class DemPlan:
     poisson_ratio: float
     restitution: float
     friction: float
+    #: grain-wall friction of the release; the walls are then LIGGGHTS material type 3 (`wall_type`)
+    wall_friction: float | None
+    #: LIGGGHTS atom types: 1 the flowing grains, 2 the base, 3 the walls' material when it has its own
+    n_types: int
+    wall_type: int
     friction_pour: float
     rolling_friction_pour: float | None
     #: the column's requested solid fraction: the pour's two parameters are then LIGGGHTS variables the runner
@@ -191,6 +196,9 @@ def dem_plan(scene: Scene) -> DemPlan:
         poisson_ratio=p.poisson_ratio,
         restitution=p.restitution,
         friction=p.friction,
+        wall_friction=p.wall_friction,
+        n_types=2 if p.wall_friction is None else 3,
+        wall_type=1 if p.wall_friction is None else 3,
         friction_pour=pour.friction_pour if pour else (p.friction if p.friction_pour is None else p.friction_pour),
         rolling_friction_pour=pour.rolling_friction_pour if pour else p.rolling_friction_pour,
         solid_fraction=scene.column.solid_fraction,

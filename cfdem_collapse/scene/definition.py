@@ -165,6 +165,15 @@ class Particles:
     restitution: float = described(
         0.5, unit="-", meaning="coefficient of restitution", limits="(0, 1]", source="J19 Table 1", invalid=1.5
     )
+    #: The walls get a material type of their own (LIGGGHTS type 3) when this is set.
+    wall_friction: float | None = described(
+        None,
+        unit="-",
+        meaning="Coulomb friction of grain-wall contacts (the box's planes) in the release (none: `friction`)",
+        limits="> 0",
+        source="J19 Table 1 gives one friction for both",
+        invalid=0.0,
+    )
     d_b: float = described(
         1.0,
         unit="d_p",
