@@ -23,8 +23,10 @@ couplingProperties (CFD/constant/couplingProperties.j2):
 The kernels read LIGGGHTS' own per-atom arrays (`dem_library.AtomViews`, no copies) and write
 ``Ksl``, ``uf``, ``dragforce`` in place. The sums are those of `models.divided` + `models.voidfraction`
 + `models.cell_sum` / `models.cell_average` (particle by particle; a particle's marker points that
-share a cell are added as one term, count x weight, so the round-off differs from the per-point sum). It takes
-two compiled passes: the drag needs the voidfraction of the particle's cell, which needs every
+share a cell are added as one term, count x weight, so the round-off differs from the per-point sum). One
+compiled pass finds each particle's distinct cells and their point counts (`marker_cells`: a particle whose
+points all fall into one cell, the common case when it is smaller than a cell, is seen from its bounding box
+alone), which the two sums then read: the drag needs the voidfraction of the particle's cell, which needs every
 particle's deposit first (and, on several MPI ranks, the sum over ranks in between: each rank
 deposits its own atoms, `comm.Allreduce` adds the cell arrays). The buffers are allocated once
 (the per-particle scratch grows with the rank's atom count), so a step allocates nothing.
@@ -40,7 +42,7 @@ import numba
 import numpy as np
 
 from cfdem_collapse.coupler.dem_library import AtomViews
-from cfdem_collapse.coupler.models import DIVIDED_POINTS, BoxMesh, difelice_scalar, divided_marker_cells
+from cfdem_collapse.coupler.models import DIVIDED_POINTS, BoxMesh, difelice_scalar
 from cfdem_collapse.coupler.settings import CouplingSettings
 from cfdem_collapse.scene.definition import ModelType
 from cfdem_collapse.scene.scaling import G
@@ -49,9 +51,9 @@ __all__ = [
     "GROWTH",
     "Exchange",
     "deposit_solid",
-    "distinct_cells",
     "drag_and_deposit",
     "finish_cell_fields",
+    "marker_cells",
     "voidfraction_of",
 ]
 
@@ -59,38 +61,94 @@ __all__ = [
 GROWTH = 1.25
 
 
-@numba.njit(cache=True)
-def distinct_cells(cells, i, uniq, count):
-    """The k distinct cells of particle i's marker points into uniq[:k], how many points each in count[:k].
-
-    A grain's 29 points fall into a few cells (1 to 8 when it is smaller than a cell), so the
-    deposits add once per distinct cell instead of once per point."""
-    k = 0
-    for j in range(cells.shape[1]):
-        c = cells[i, j]
-        q = 0
-        while q < k and uniq[q] != c:
-            q += 1
-        if q == k:
-            uniq[k] = c
-            count[k] = 0
-            k += 1
-        count[q] += 1
-    return k
+#: How far the marker points reach from a particle's centre along each axis, in radii.
+_REACH = np.abs(DIVIDED_POINTS).max(axis=0)
 
 
-@numba.njit(cache=True)
-def deposit_solid(cells, radius, weight, solid):
-    """solid_c = sum_i w_ic V_i over the particles whose centre is in the mesh (cells[i, 0] >= 0)."""
-    solid[:] = 0.0
-    uniq = np.empty(cells.shape[1], np.int64)
-    count = np.empty(cells.shape[1], np.int64)
-    for i in range(cells.shape[0]):
-        if cells[i, 0] < 0:
+@numba.njit(cache=True, inline="always")
+def _cell_index(p, inv_h):
+    """The index of the cell layer holding coordinate p (cells of edge 1 / inv_h from 0)."""
+    return np.int64(math.floor(p * inv_h))
+
+
+@numba.njit(cache=True, error_model="numpy")
+def marker_cells(x, radius, pts, reach, nx, ny, nz, h, uniq, count, n_cells, centre):
+    """Per particle i: the distinct cells of its marker points, uniq[i, :k], the points in each, count[i, :k],
+    and k = n_cells[i]; its centre cell, centre[i].
+
+    The cells are those of `models.divided_marker_cells` (the same floor of each coordinate): a point outside
+    the mesh in x or y is lumped into the centre cell, a particle whose centre is outside has centre -1 and
+    k = 0; z wraps (periodic). A particle's bounding box (centre +- radius x `reach`) spans at most two cell
+    layers along an axis when it is smaller than a cell: a point then needs the floor only along the axes its
+    box crosses, and its cell is one of at most 8, counted by its offset from the box's lowest corner."""
+    n, m = uniq.shape[0], pts.shape[0]
+    inv_h = 1.0 / h
+    lo = np.empty(3, np.int64)
+    crosses = np.empty(3, np.bool_)
+    tally = np.empty(8, np.int64)
+    for i in range(n):
+        r = radius[i]
+        ix, iy = _cell_index(x[i, 0], inv_h), _cell_index(x[i, 1], inv_h)
+        iz = _cell_index(x[i, 2], inv_h) % nz
+        if ix < 0 or ix >= nx or iy < 0 or iy >= ny:
+            centre[i], n_cells[i] = -1, 0
             continue
+        c0 = ix + nx * (iy + ny * iz)
+        centre[i] = c0
+        narrow = True
+        for a in range(3):
+            lo[a] = _cell_index(x[i, a] - r * reach[a], inv_h)
+            span = _cell_index(x[i, a] + r * reach[a], inv_h) - lo[a]
+            crosses[a] = span > 0
+            narrow = narrow and span <= 1
+        if narrow:
+            tally[:] = 0
+            for j in range(m):
+                code = 0
+                for a in range(3):
+                    if crosses[a]:
+                        code += (_cell_index(x[i, a] + r * pts[j, a], inv_h) - lo[a]) << a
+                tally[code] += 1
+            k = 0
+            for code in range(8):
+                if tally[code] == 0:
+                    continue
+                px, py = lo[0] + (code & 1), lo[1] + ((code >> 1) & 1)
+                pz = (lo[2] + ((code >> 2) & 1)) % nz
+                c = px + nx * (py + ny * pz) if 0 <= px < nx and 0 <= py < ny else c0
+                q = 0
+                while q < k and uniq[i, q] != c:  # a lumped point's cell may be the centre's, already counted
+                    q += 1
+                if q == k:
+                    uniq[i, k], count[i, k] = c, 0
+                    k += 1
+                count[i, q] += tally[code]
+            n_cells[i] = k
+            continue
+        k = 0
+        for j in range(m):  # a particle larger than a cell: each point's cell, each distinct cell once
+            px = _cell_index(x[i, 0] + r * pts[j, 0], inv_h)
+            py = _cell_index(x[i, 1] + r * pts[j, 1], inv_h)
+            pz = _cell_index(x[i, 2] + r * pts[j, 2], inv_h) % nz
+            c = px + nx * (py + ny * pz) if 0 <= px < nx and 0 <= py < ny else c0
+            q = 0
+            while q < k and uniq[i, q] != c:
+                q += 1
+            if q == k:
+                uniq[i, k], count[i, k] = c, 0
+                k += 1
+            count[i, q] += 1
+        n_cells[i] = k
+
+
+@numba.njit(cache=True)
+def deposit_solid(uniq, count, n_cells, radius, weight, solid):
+    """solid_c = sum_i w_ic V_i over the particles whose centre is in the mesh (`marker_cells`)."""
+    solid[:] = 0.0
+    for i in range(uniq.shape[0]):
         vw = 4.0 / 3.0 * math.pi * radius[i] ** 3 * weight
-        for q in range(distinct_cells(cells, i, uniq, count)):
-            solid[uniq[q]] += count[q] * vw
+        for q in range(n_cells[i]):
+            solid[uniq[i, q]] += count[i, q] * vw
 
 
 @numba.njit(cache=True)
@@ -102,7 +160,9 @@ def voidfraction_of(solid, cell_volume, alpha_min, eps):
 
 @numba.njit(cache=True, error_model="numpy")
 def drag_and_deposit(
-    cells,
+    uniq,
+    count,
+    n_cells,
     centre,
     v,
     radius,
@@ -127,9 +187,7 @@ def drag_and_deposit(
     ksum[:] = 0.0
     kv[:] = 0.0
     vv[:] = 0.0
-    uniq = np.empty(cells.shape[1], np.int64)
-    count = np.empty(cells.shape[1], np.int64)
-    for i in range(cells.shape[0]):
+    for i in range(centre.shape[0]):
         c = centre[i]
         if c < 0:
             ksl[i] = 0.0
@@ -152,10 +210,10 @@ def drag_and_deposit(
             force[i, a] = 0.0 if model_b else volume * (-rho_f * grad_p[c, a] + div_tau[c, a])  # gradP + visc
         if buoyancy:
             force[i, 1] += rho_f * volume * G  # Archimedes: -rho_f V g with g = (0, -G, 0)
-        for q in range(distinct_cells(cells, i, uniq, count)):
-            w = count[q] * weight * k
-            wv = count[q] * weight * volume
-            cq = uniq[q]
+        for q in range(n_cells[i]):
+            w = count[i, q] * weight * k
+            wv = count[i, q] * weight * volume
+            cq = uniq[i, q]
             ksum[cq] += w
             for a in range(3):
                 kv[cq, a] += w * v[i, a]
@@ -198,7 +256,9 @@ class Exchange:
         self.us_k = np.zeros((n, 3))  #: K-weighted particle velocity per cell, m/s
         self.vv = np.zeros((n, 3))
         self.js = np.zeros((n, 3))  #: grains' volume flux per cell, sum_i w_ic V_i v_i / V_c, m/s
-        self._cells = np.empty((0, len(DIVIDED_POINTS)), np.int64)
+        self._uniq = np.empty((0, len(DIVIDED_POINTS)), np.int64)
+        self._count = np.empty((0, len(DIVIDED_POINTS)), np.int64)
+        self._n_cells = np.empty(0, np.int64)
         self._centre = np.empty(0, np.int64)
         self.reduce_time = 0.0  #: wall time spent in the MPI sums, s (cumulative)
         # load (or compile) the kernels now, not in the first coupling step: an exchange of no atoms
@@ -216,12 +276,15 @@ class Exchange:
         """Voidfraction of the `compute` before (all ones before the second)."""
         return self._eps[1 - self._current]
 
-    def _scratch(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+    def _scratch(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(uniq, count, n_cells, centre) of `marker_cells` for n particles."""
         if n > len(self._centre):
             capacity = max(n, int(GROWTH * len(self._centre)))
-            self._cells = np.empty((capacity, len(DIVIDED_POINTS)), np.int64)
+            self._uniq = np.empty((capacity, len(DIVIDED_POINTS)), np.int64)
+            self._count = np.empty((capacity, len(DIVIDED_POINTS)), np.int64)
+            self._n_cells = np.empty(capacity, np.int64)
             self._centre = np.empty(capacity, np.int64)
-        return self._cells[:n], self._centre[:n]
+        return self._uniq[:n], self._count[:n], self._n_cells[:n], self._centre[:n]
 
     def _sum_over_ranks(self, *arrays: np.ndarray) -> None:
         if self.comm is None:
@@ -241,16 +304,19 @@ class Exchange:
         """
         mesh = self.mesh
         weight = 1.0 / len(DIVIDED_POINTS)
-        cells, centre = self._scratch(len(atoms.radius))
-        divided_marker_cells(
-            atoms.x, atoms.radius, DIVIDED_POINTS, mesh.nx, mesh.ny, mesh.nz, float(mesh.h), cells, centre
-        )
-        deposit_solid(cells, atoms.radius, weight, self.solid)
+        uniq, count, n_cells, centre = self._scratch(len(atoms.radius))
+        marker_cells(
+            atoms.x, atoms.radius, DIVIDED_POINTS, _REACH, mesh.nx, mesh.ny, mesh.nz, float(mesh.h),
+            uniq, count, n_cells, centre,
+        )  # fmt: skip
+        deposit_solid(uniq, count, n_cells, atoms.radius, weight, self.solid)
         self._sum_over_ranks(self.solid)
         self._current = 1 - self._current
         voidfraction_of(self.solid, mesh.cell_volume, self.alpha_min, self.eps)
         drag_and_deposit(
-            cells,
+            uniq,
+            count,
+            n_cells,
             centre,
             atoms.v,
             atoms.radius,

@@ -20,25 +20,35 @@ MESH = BoxMesh(nx=6, ny=5, nz=4, h=2e-3)
 RHO_F, NU, ALPHA_MIN = 1000.0, 1e-6, 0.3
 
 
-def atoms(n: int, rng: np.random.Generator) -> AtomViews:
-    """n grains, some outside the mesh in x (no deposit) and beyond [0, W) in z (periodic)."""
+def atoms(n: int, rng: np.random.Generator, radii: tuple[float, float] = (0.3e-3, 0.6e-3)) -> AtomViews:
+    """n grains of radius in `radii`, some outside the mesh in x (no deposit) and beyond [0, W) in z (periodic)."""
     x = rng.uniform([-1e-3, 1e-3, -2e-3], [13e-3, 9e-3, 10e-3], (n, 3))
     return AtomViews(
         x=x,
         v=rng.normal(0, 0.1, (n, 3)),
-        radius=rng.uniform(0.3e-3, 0.6e-3, n),
+        radius=rng.uniform(*radii, n),
         dragforce=np.full((n, 3), np.nan),
         ksl=np.full(n, np.nan),
         uf=np.full((n, 3), np.nan),
     )
 
 
-@pytest.mark.parametrize(("model_type", "buoyancy"), [("A", True), ("B", True), ("A", False)])
-def test_exchange_matches_the_reference_models(model_type: str, buoyancy: bool) -> None:
+@pytest.mark.parametrize(
+    ("model_type", "buoyancy", "n", "radii"),
+    [
+        ("A", True, 300, (0.3e-3, 0.6e-3)),
+        ("B", True, 300, (0.3e-3, 0.6e-3)),
+        ("A", False, 300, (0.3e-3, 0.6e-3)),
+        ("A", True, 40, (0.8e-3, 1.6e-3)),  # grains up to 1.6 cells across: their points span three cell layers
+    ],
+)
+def test_exchange_matches_the_reference_models(
+    model_type: str, buoyancy: bool, n: int, radii: tuple[float, float]
+) -> None:
     """Model A: K_i of DiFeliceDrag.C, gradP + visc + Archimedes; model B: K_i / eps, Archimedes alone;
     without the Archimedes model (fluid.archimedes false) the grains get no buoyancy."""
     rng = np.random.default_rng(1)
-    grains = atoms(300, rng)
+    grains = atoms(n, rng, radii)
     u, grad_p, div_tau = (rng.normal(0, s, (MESH.n_cells, 3)) for s in (0.05, 10.0, 3.0))
     settings = CouplingSettings(
         rho_f=RHO_F, nu=NU, dt=1e-5, alpha_min=ALPHA_MIN, model_type=model_type, buoyancy=buoyancy
