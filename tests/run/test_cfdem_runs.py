@@ -30,6 +30,7 @@ from cfdem_collapse.run.cfdem_build import SOLVER, find_solver
 from cfdem_collapse.run.engines import solver_horizon
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Scene
+from cfdem_collapse.scene.scaling import G
 from tests.conftest import COLLAPSE, collapse, interruptible, liggghts
 from tests.run.test_faults import kill
 
@@ -113,6 +114,13 @@ def test_serial_run_is_a_collapse(serial: AnalysedRun) -> None:
     energy = series["Ekx_p"] + series["Eky_p"]
     assert 1e-3 * series["E0"].iloc[-1] < energy.iloc[-1] < series["E0"].iloc[-1]  # moving, bounded by E_0
     assert series["Ekx_f"].iloc[-1] > 0  # the fluid energies come from cfdemSolverPiso's U fields
+    # the base's excess pore pressure from cfdemSolverPiso's p (kinematic, times rho_f): the fluid answers the
+    # moving grains, and by less than the whole column's buoyant weight per area
+    assert scene.fluid is not None
+    weight = 0.6 * (scene.particles.rho_p - scene.fluid.rho_f) * G * scene.h_i
+    p_e = series["p_e"].iloc[1:]
+    assert p_e.notna().all() and 0 < p_e.abs().max() < weight, (p_e.abs().max(), weight)
+    assert (case / "figures/pore_pressure.png").exists()
     assert (case / "figures/kinetic_energy.png").exists() and (case / "figures/snapshots.png").exists()
     # a DEM checkpoint at every write time, named as CFD's time folders are (the pairs --resume chooses from)
     assert all((case / checkpoint_at(t)).is_file() for t in series["t"].iloc[1:])
