@@ -336,7 +336,11 @@ def test_stiffness_compares_each_member_with_the_stiff_one_of_its_seed(local_stu
         assert rows.loc[stiff, "runout_diff"] == 0 and rows.loc[stiff, "max_diff_runout"] == 0
         assert rows.loc[soft, "max_diff_runout"] > 0  # a softer grain packs and flows a little differently
         assert rows.loc[soft, "max_diff_runout"] >= abs(rows.loc[soft, "runout_diff"])  # the final one is included
-        assert rows.loc[soft, "cpu_over_stiff"] < 1  # a softer grain takes a longer step: cheaper
+        # a softer grain takes a longer step (dt ~ E^-1/2 at the rendered Hertz fraction): fewer DEM steps; their
+        # CPU time is in the table (a tiny run's is mostly start-up, so its ratio is not asserted: a timing)
+        table = pd.read_csv(study / "study.csv").set_index("id")
+        assert table.loc[soft, "dem_steps"] / table.loc[stiff, "dem_steps"] == pytest.approx(0.5**0.5, rel=0.05)
+        assert 0 < rows.loc[soft, "cpu_over_stiff"] < 10
     figure = stiffness.draw(study, current, study / "stiff.png")
     assert figure.stat().st_size > 10_000
 
