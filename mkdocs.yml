@@ -74,6 +74,7 @@ nav:
           - drift_packing: results/drift_packing.md
           - drift_base: results/drift_base.md
           - packing_range: results/packing_range.md
+          - packing_targets: results/packing_targets.md
           - rondon2011: results/rondon2011.md
   - Benchmarks: benchmarks.md
   - Contributing: contributing.md
