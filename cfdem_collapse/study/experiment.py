@@ -7,7 +7,9 @@ says where they come from). Times compare in units of t_V, or in seconds for the
 (`rondon.lab_time`), the front as Delta L / L_i = (x_f - L_i) / L_i, the base's excess pore pressure p_e in Pa
 (`analysis.pore_pressure`; the column and the densities are the experiment's). Per member: the final runout and
 the time to 95% of it, each against the experiment's, and the extreme of p_e over the window the data covers
-(from 1.1 s on), which is positive under a loose column and negative under a dense one in the experiment.
+(from 1.1 s on), which is positive under a loose column and negative under a dense one in the experiment; and the
+deposit: the surface profile h(x) at the experiment's last profile time within the member's span, against the
+experiment's (its height at DEPOSIT_AT from the back wall in the table, both profiles in the figure).
 """
 
 from __future__ import annotations
@@ -31,20 +33,23 @@ from cfdem_collapse.study.folder import MemberState, State, member_dir  # noqa: 
 from cfdem_collapse.study.spec import studies_dir  # noqa: E402
 
 __all__ = [
-    "COMPARED_AT", "DATA", "RUN_NAME", "TRAVEL", "analyze", "compare", "experiment_curves", "run_of",
-    "simulated_curves",
+    "COMPARED_AT", "DATA", "DEPOSIT_AT", "RUN_NAME", "TRAVEL", "analyze", "compare", "experiment_curves",
+    "experiment_profiles", "run_of", "simulated_curves", "simulated_profile",
 ]  # fmt: skip
 
 #: The experiment's curves (studies/data/rondon2011).
 DATA = "data/rondon2011"
-#: Scene names of the experiment's runs.
-RUN_NAME = re.compile(r"^rondon2011-(dense|loose)-r(\d+)(-mu_lab)?$")
+#: Scene names of the experiment's runs (a study member's name goes on with the labels of its own values).
+RUN_NAME = re.compile(r"^rondon2011-(dense|loose)-r(\d+)(-mu_lab)?(?:-.+)?$")
 #: The fraction of the final runout whose time is compared (t_95).
 TRAVEL = 0.95
 #: The first time of the experiment's pressure series [s]: extremes are compared from there on.
 PRESSURE_FROM = 1.1
 #: The experiment's times [s] at which front and pressure are compared (linear interpolation in both series).
 COMPARED_AT = (2.0, 5.0, 10.0)
+#: Where the deposits' heights are compared: this far from the back wall [m].
+DEPOSIT_AT = 0.01
+_PROFILE_FILE = re.compile(r"^profile_(dense|loose)_t([0-9.]+)s\.csv$")
 
 
 def experiment_curves(packing: rondon.Packing) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -62,6 +67,46 @@ def run_of(state: MemberState) -> tuple[rondon.Packing, int, rondon.Viscosity]:
         raise ValueError(f"{state.member.id}: not a run of rondon2011 (its scene is not named like {RUN_NAME.pattern})")
     viscosity = rondon.Viscosity.EXPERIMENT if match.group(3) else rondon.Viscosity.SIMILAR
     return rondon.Packing(match.group(1)), int(match.group(2)), viscosity
+
+
+def experiment_profiles(packing: rondon.Packing) -> dict[float, pd.DataFrame]:
+    """The experiment's surface profiles of `packing` by their time [s]: columns x_m, h_m (studies/data)."""
+    out = {}
+    for path in sorted((studies_dir() / DATA / "profiles").glob("profile_*.csv")):
+        match = _PROFILE_FILE.match(path.name)
+        if match and match.group(1) == packing.value:
+            out[float(match.group(2))] = pd.read_csv(path, comment="#")[["x_m", "h_m"]]
+    return out
+
+
+def simulated_profile(study: Path, state: MemberState, t_lab: float) -> tuple[float, pd.DataFrame]:
+    """A member's surface profile (post/profiles.csv: x_m, h_m above the base) at the frame nearest the
+    experiment's time `t_lab` [s], and that frame's time in the experiment's seconds."""
+    scene = state.member.scene
+    assert scene is not None
+    packing, _, viscosity = run_of(state)
+    profiles = pd.read_csv(member_dir(study, state.member.id) / "post" / "profiles.csv")
+    times = np.unique(profiles["t"].to_numpy())
+    lab = np.array([rondon.lab_time(t, scene, packing, viscosity) for t in times])
+    nearest = times[int(np.argmin(np.abs(lab - t_lab)))]
+    frame = profiles[profiles["t"] == nearest]
+    return float(lab[times == nearest][0]), pd.DataFrame({"x_m": frame["x"].to_numpy(), "h_m": frame["h"].to_numpy()})
+
+
+def _deposit(study: Path, state: MemberState, packing: rondon.Packing, span: float) -> dict[str, float]:
+    """The deposits compared at the experiment's last profile time within the member's `span` [s]."""
+    profiles = experiment_profiles(packing)
+    within = [t for t in profiles if t <= span * (1 + 1e-6)]
+    if not within:
+        return {"profile_t_s": np.nan, "h_deposit_m": np.nan, "h_deposit_experiment_m": np.nan}
+    t = max(within)
+    _, sim = simulated_profile(study, state, t)
+    experiment = profiles[t]
+    return {
+        "profile_t_s": t,
+        "h_deposit_m": float(np.interp(DEPOSIT_AT, sim["x_m"], sim["h_m"])),
+        "h_deposit_experiment_m": float(np.interp(DEPOSIT_AT, experiment["x_m"], experiment["h_m"])),
+    }
 
 
 def simulated_curves(study: Path, state: MemberState) -> pd.DataFrame:
@@ -115,6 +160,7 @@ def compare(study: Path, state: MemberState) -> dict[str, Any]:
         "p_e_extreme_experiment_Pa": _extreme(pressure["t_s"], pressure["p_excess_Pa"], packing),
         "simulated_s": float(sim["t_s"].iloc[-1]),
         **_at_times(sim, front, pressure),
+        **_deposit(study, state, packing, float(sim["t_s"].iloc[-1])),
     }
 
 
@@ -152,27 +198,45 @@ def analyze(study: Path, states: list[MemberState]) -> list[Path]:
 
 
 def _figure(study: Path, runs: list[MemberState], path: Path) -> Path:
-    """Front and base pressure against the experiment's time, dense and loose side by side."""
-    fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex="col", constrained_layout=True)
+    """Front, base pressure (against the experiment's time) and deposit profiles, dense and loose side by side."""
+    fig, axes = plt.subplots(3, 2, figsize=(9, 8.5), constrained_layout=True)
     for col, packing in enumerate(rondon.Packing):
         front, pressure = experiment_curves(packing)
-        top, bottom = axes[0, col], axes[1, col]
+        profiles = experiment_profiles(packing)
+        top, bottom, deposit = axes[0, col], axes[1, col], axes[2, col]
+        bottom.sharex(top)
         top.plot(front["t_s"], front["delta_L_over_L_i"], "ko", ms=4, label="experiment")
         bottom.plot(pressure["t_s"], pressure["p_excess_Pa"], "ko", ms=4, label="experiment")
         mine = sorted((s for s in runs if f"-{packing.value}-" in s.member.id), key=lambda s: s.member.id)
+        drawn: set[float] = set()
         for shade, state in zip(np.linspace(0.6, 0.0, max(len(mine), 1)), mine, strict=False):
             sim = simulated_curves(study, state)
             label = state.member.id.removeprefix("rondon2011-")
             style = "--" if run_of(state)[2] is rondon.Viscosity.EXPERIMENT else "-"
             top.plot(sim["t_s"], sim["delta_L_over_L_i"], style, color=str(shade), label=label)
             bottom.plot(sim["t_s"], sim["p_excess_Pa"], style, color=str(shade), label=label)
+            within = [t for t in profiles if t <= float(sim["t_s"].iloc[-1]) * (1 + 1e-6)]
+            if within:
+                t = max(within)
+                t_sim, surface = simulated_profile(study, state, t)
+                deposit.plot(100 * surface["x_m"], 100 * surface["h_m"], style, color=str(shade),
+                             label=f"{label} at {t_sim:.3g} s")  # fmt: skip
+                if t not in drawn:
+                    marker = "o" if not drawn else "s"
+                    deposit.plot(100 * profiles[t]["x_m"], 100 * profiles[t]["h_m"], "k" + marker, ms=3,
+                                 mfc="none" if drawn else "k", label=f"experiment at {t:g} s")  # fmt: skip
+                    drawn.add(t)
         height = rondon.HEIGHT[packing] * 100
         top.set_title(f"{packing.value}: phi = {rondon.SOLID_FRACTION[packing]}, H = {height:g} cm", fontsize=9)
         top.set_ylabel(r"$\Delta L / L_i$")
         bottom.set_ylabel("$p_e$ at the base (Pa)")
         bottom.axhline(0.0, color="0.7", lw=0.6)
         bottom.set_xlabel("t (s, the experiment's: equal t / t_V; mu_lab: equal t)")
-        top.legend(frameon=False, fontsize=7)
+        deposit.set_xlabel("x from the back wall (cm)")
+        deposit.set_ylabel("surface h (cm)")
+        for ax in (top, deposit):
+            if ax.get_legend_handles_labels()[0]:  # a packing with no member and no profile in its span has none
+                ax.legend(frameon=False, fontsize=7)
     save_figure(fig, path)
     plt.close(fig)
     return path
