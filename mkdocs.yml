@@ -73,6 +73,7 @@ nav:
           - drift_width: results/drift_width.md
           - drift_packing: results/drift_packing.md
           - drift_base: results/drift_base.md
+          - drift_size: results/drift_size.md
           - packing_range: results/packing_range.md
           - packing_targets: results/packing_targets.md
           - rondon2011: results/rondon2011.md
