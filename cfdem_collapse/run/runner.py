@@ -132,8 +132,26 @@ def _run_commands(
         }
     )
     manifest.data.setdefault("commands", [])
+    try:
+        manifest.save()
+        _run_queue(case, scene, list(commands), manifest, console)
+    except KeyboardInterrupt:  # between two commands: after the manifest said running, before a command's record
+        manifest.data["status"] = "interrupted"
+        manifest.save()
+        raise RunError(
+            f"interrupted between commands; outputs kept; continue with `collapse run {case} --resume`", path=case
+        ) from None
+    manifest.data["status"] = "finished"
+    for total in ("wall_time", "cpu_time"):
+        manifest.data[total] = sum(c.get(total, 0.0) for c in manifest.data["commands"])
     manifest.save()
-    queue = list(commands)
+    return manifest
+
+
+def _run_queue(case: Path, scene: Scene, queue: list[Command], manifest: Manifest, console: Console) -> None:
+    """Run the commands of `queue` in order (a command's `then` may put the next one first), each recorded in
+    the manifest; an interrupt in a command marks the run interrupted (`_run_commands` catches those between)."""
+    case_paths = CasePaths(case)
     while queue:
         command = queue.pop(0)
         attempt = sum(c["name"] == command.name for c in manifest.data["commands"])
@@ -197,8 +215,3 @@ def _run_commands(
             manifest.save()
         if follow is not None:
             queue.insert(0, follow)
-    manifest.data["status"] = "finished"
-    for total in ("wall_time", "cpu_time"):
-        manifest.data[total] = sum(c.get(total, 0.0) for c in manifest.data["commands"])
-    manifest.save()
-    return manifest

@@ -11,12 +11,18 @@ import time
 from pathlib import Path
 
 import pytest
+from rich.console import Console
 from typer.testing import CliRunner
 
 from cfdem_collapse.case.paths import DUMP_DIR, RESTART_DIR
 from cfdem_collapse.case.render import dem_plan, render_case
 from cfdem_collapse.cli import app
+from cfdem_collapse.errors import RunError
 from cfdem_collapse.output.dumps import read_frames
+from cfdem_collapse.run import runner
+from cfdem_collapse.run.engines import RunOptions
+from cfdem_collapse.run.manifest import Manifest
+from cfdem_collapse.run.processes import Command
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Scene
 from tests.conftest import COLLAPSE, collapse, interruptible
@@ -119,6 +125,24 @@ def test_interrupt_then_resume(packed: Path, tmp_path: Path) -> None:
     assert steps[-1] == scene.n_steps - scene.n_steps % scene.output_every
     assert steps == sorted(set(steps)) and len(steps) >= frames_before
     assert json.loads((case / "manifest.json").read_text())["status"] == "finished"
+
+
+def test_an_interrupt_between_two_commands_leaves_the_run_interrupted(tmp_path: Path) -> None:
+    """Ctrl-C after a command has ended and before the next is recorded (here while the runner asks what runs
+    next, as after a packing attempt): the manifest says interrupted and the finished command is kept, so the run
+    resumes; it does not stay `running`, which a study would take for a run still going."""
+    case = tmp_path / "between"
+    render_case(tiny_scene(), case)
+
+    def interrupt(_print: object) -> Command | None:
+        raise KeyboardInterrupt
+
+    first = Command("packing", ["true"], case / "DEM", then=interrupt)
+    with pytest.raises(RunError, match="interrupted between commands.*--resume"):
+        runner._run_commands(case, tiny_scene(), [first], Manifest.open(case), options=RunOptions(), console=Console())
+    manifest = json.loads((case / "manifest.json").read_text())
+    assert manifest["status"] == "interrupted"
+    assert [(c["name"], c["exit_status"]) for c in manifest["commands"]] == [("packing", 0)]
 
 
 def test_force_archives_previous_results(packed: Path) -> None:
