@@ -74,6 +74,7 @@ nav:
           - drift_packing: results/drift_packing.md
           - drift_base: results/drift_base.md
           - drift_size: results/drift_size.md
+          - drift_walls: results/drift_walls.md
           - packing_range: results/packing_range.md
           - packing_targets: results/packing_targets.md
           - rondon2011: results/rondon2011.md
