@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -35,16 +36,22 @@ def test_second_run_of_a_running_case_is_refused(tmp_path: Path) -> None:
     case = tmp_path / "tiny"
     render_case(tiny_scene(), case)
     paths = CasePaths(case)
-    first = subprocess.Popen([str(COLLAPSE), "run", str(case)], stderr=subprocess.PIPE, text=True)
+    first = subprocess.Popen(
+        [str(COLLAPSE), "run", str(case)], stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
     wait_for(lambda: paths.manifest.exists() and json.loads(paths.manifest.read_text())["status"] == "running", first)
     holder = json.loads(paths.lock.read_text())
     assert holder["pid"] == first.pid and holder["host"] == socket.gethostname()
 
-    for extra in ([], ["--resume"], ["--force"]):
-        second = collapse("run", str(case), *extra)
-        assert second.returncode == 2, second.stderr
-        assert f"pid {first.pid} on host {socket.gethostname()}" in second.stderr, second.stderr
-        assert second.stderr.startswith("error: ") and "Traceback" not in second.stderr
+    os.killpg(first.pid, signal.SIGSTOP)  # the run holds its lock, alive, while the others try (it cannot end first)
+    try:
+        for extra in ([], ["--resume"], ["--force"]):
+            second = collapse("run", str(case), *extra)
+            assert second.returncode == 2, second.stderr
+            assert f"pid {first.pid} on host {socket.gethostname()}" in second.stderr, second.stderr
+            assert second.stderr.startswith("error: ") and "Traceback" not in second.stderr
+    finally:
+        os.killpg(first.pid, signal.SIGCONT)
 
     _, stderr = first.communicate(timeout=600)
     assert first.returncode == 0, stderr
