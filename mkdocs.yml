@@ -78,6 +78,7 @@ nav:
           - packing_range: results/packing_range.md
           - packing_targets: results/packing_targets.md
           - rondon2011: results/rondon2011.md
+          - rondon2011_liquid: results/rondon2011_liquid.md
   - Benchmarks: benchmarks.md
   - Contributing: contributing.md
   - API: api.md
