@@ -134,7 +134,7 @@ def _run_commands(
     manifest.data.setdefault("commands", [])
     try:
         manifest.save()
-        _run_queue(case, scene, list(commands), manifest, console)
+        _run_queue(case, scene, list(commands), manifest, console=console)
     except KeyboardInterrupt:  # between two commands: after the manifest said running, before a command's record
         manifest.data["status"] = "interrupted"
         manifest.save()
@@ -148,7 +148,7 @@ def _run_commands(
     return manifest
 
 
-def _run_queue(case: Path, scene: Scene, queue: list[Command], manifest: Manifest, console: Console) -> None:
+def _run_queue(case: Path, scene: Scene, queue: list[Command], manifest: Manifest, *, console: Console) -> None:
     """Run the commands of `queue` in order (a command's `then` may put the next one first), each recorded in
     the manifest; an interrupt in a command marks the run interrupted (`_run_commands` catches those between)."""
     case_paths = CasePaths(case)
