@@ -93,13 +93,18 @@ def simulated_profile(study: Path, state: MemberState, t_lab: float) -> tuple[fl
     return float(lab[times == nearest][0]), pd.DataFrame({"x_m": frame["x"].to_numpy(), "h_m": frame["h"].to_numpy()})
 
 
+def _last_profile_time(profiles: dict[float, pd.DataFrame], span: float) -> float | None:
+    """The experiment's last profile time within a member's `span` [s] (None: none)."""
+    within = [t for t in profiles if t <= span * (1 + 1e-6)]
+    return max(within) if within else None
+
+
 def _deposit(study: Path, state: MemberState, packing: rondon.Packing, span: float) -> dict[str, float]:
     """The deposits compared at the experiment's last profile time within the member's `span` [s]."""
     profiles = experiment_profiles(packing)
-    within = [t for t in profiles if t <= span * (1 + 1e-6)]
-    if not within:
+    t = _last_profile_time(profiles, span)
+    if t is None:
         return {"profile_t_s": np.nan, "h_deposit_m": np.nan, "h_deposit_experiment_m": np.nan}
-    t = max(within)
     _, sim = simulated_profile(study, state, t)
     experiment = profiles[t]
     return {
@@ -215,9 +220,8 @@ def _figure(study: Path, runs: list[MemberState], path: Path) -> Path:
             style = "--" if run_of(state)[2] is rondon.Viscosity.EXPERIMENT else "-"
             top.plot(sim["t_s"], sim["delta_L_over_L_i"], style, color=str(shade), label=label)
             bottom.plot(sim["t_s"], sim["p_excess_Pa"], style, color=str(shade), label=label)
-            within = [t for t in profiles if t <= float(sim["t_s"].iloc[-1]) * (1 + 1e-6)]
-            if within:
-                t = max(within)
+            t = _last_profile_time(profiles, float(sim["t_s"].iloc[-1]))
+            if t is not None:
                 t_sim, surface = simulated_profile(study, state, t)
                 deposit.plot(100 * surface["x_m"], 100 * surface["h_m"], style, color=str(shade),
                              label=f"{label} at {t_sim:.3g} s")  # fmt: skip
