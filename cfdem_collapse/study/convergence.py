@@ -14,8 +14,11 @@ error and the change of q_inf when the finest member is left out. Where there is
 `resolution_within` gives the coarsest member from which on all are within a tolerance of it.
 
 In a study, the members that differ only in `resolution` form a group (in accuracy_cost_free-fall one per
-Young's modulus); `analyze` writes convergence.csv (one row per group and quantity) and
-figures/convergence.png (runout against 1 / r, the fit, and q_inf with its uncertainty at 1 / r = 0).
+Young's modulus); `analyze` writes convergence.csv (one row per group and quantity, with the studies its
+members come from) and figures/convergence.png (runout against 1 / r, the fit, and q_inf with its
+uncertainty at 1 / r = 0). A study that `continues` another (its spec's top-level key, e.g.
+convergence_free-fall continues accuracy_cost_free-fall to finer resolutions) takes that study's committed
+members that are its own members at their resolution (`continued_members`) into its groups.
 """
 
 from __future__ import annotations
@@ -29,12 +32,31 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import OptimizeWarning, curve_fit
 
+from cfdem_collapse.errors import StudyError
 from cfdem_collapse.files import replacing, save_figure
+from cfdem_collapse.study.folder import SPEC
+from cfdem_collapse.study.members import build_member, expand
+from cfdem_collapse.study.reuse import same_scene
+from cfdem_collapse.study.spec import StudySpec, load_spec, studies_dir
 
-__all__ = ["QUANTITIES", "Extrapolation", "analyze", "draw", "extrapolate", "groups", "resolution_within", "table"]
+__all__ = [
+    "CONTINUED_BUT",
+    "QUANTITIES",
+    "Extrapolation",
+    "analyze",
+    "continued_members",
+    "draw",
+    "extrapolate",
+    "groups",
+    "resolution_within",
+    "table",
+]
 
 #: The study.csv columns extrapolated (final runout (x_f - l_i) / l_i, t_95 and arrest in the regime time).
 QUANTITIES = ("runout", "t_95", "t_arrest")
+#: Fields in which a continued study's member may differ from this study's and still be its run: the number of
+#: ranks decomposes the same physics (the runs differ as two packings' chaos does, not in their settings).
+CONTINUED_BUT = ("numerics.n_procs",)
 #: Bounds of the fitted order p: below 0.2 the "limit" lies arbitrarily far out, above 4 no DEM quantity goes.
 ORDER_BOUNDS = (0.2, 4.0)
 
@@ -207,12 +229,43 @@ def draw(found: list[tuple[dict[str, object], pd.DataFrame]], path: Path, resolu
     return path
 
 
+def continued_members(spec: StudySpec) -> pd.DataFrame:
+    """The finished members of the committed study `spec.continues` (studies/results/<name>: study.toml and
+    study.csv) that are members of `spec` at their own values of its axes: the same scene but for the name and
+    `CONTINUED_BUT`. Their study.csv rows, with a ``source`` column naming that study; empty without one."""
+    if spec.continues is None:
+        return pd.DataFrame()
+    folder = studies_dir() / "results" / spec.continues
+    if not (folder / "study.csv").is_file() or not (folder / SPEC).is_file():
+        raise StudyError(f"continues = {spec.continues!r}: {folder} holds no committed study.csv and {SPEC}")
+    rows = pd.read_csv(folder / "study.csv")
+    finished = set(rows.loc[rows["state"] == "finished", "id"])
+    continued = []
+    for member in expand(load_spec(folder / SPEC)):
+        values = {axis: member.values[axis] for axis in spec.varied if axis in member.values}
+        if member.id not in finished or member.scene is None or len(values) < len(spec.varied):
+            continue
+        mine = build_member(spec, values).scene
+        if mine is not None and same_scene(mine, member.scene, but=CONTINUED_BUT):
+            continued.append(member.id)
+    return rows[rows["id"].isin(continued)].assign(source=spec.continues)
+
+
 def analyze(study: Path, members: pd.DataFrame) -> list[Path]:
-    """convergence.csv and figures/convergence.png, when the study varies the resolution; nothing otherwise."""
-    found = groups(members)
+    """convergence.csv and figures/convergence.png, when the study (with the members it continues) varies the
+    resolution; nothing otherwise."""
+    spec = load_spec(study / SPEC)
+    own = members.assign(source=spec.name)
+    continued = continued_members(spec)
+    if not continued.empty:
+        own = pd.concat([own, continued.reindex(columns=own.columns)], ignore_index=True)
+    found = groups(own)
     if not found:
         return []
-    rows = [pd.DataFrame([key] * len(QUANTITIES)).join(table(group)) for key, group in found]
+    rows = [
+        pd.DataFrame([key] * len(QUANTITIES)).join(table(group)).assign(sources=" ".join(sorted(set(group.source))))
+        for key, group in found
+    ]
     with replacing(study / "convergence.csv") as temporary:
         pd.concat(rows, ignore_index=True).to_csv(temporary, index=False)
     (study / "figures").mkdir(exist_ok=True)

@@ -53,11 +53,15 @@ class Source:
         return member_dir(self.study, self.member_id)
 
 
-def same_scene(a: Scene, b: Scene) -> bool:
-    """The same scene but for the name (each study names its members after itself)."""
+def same_scene(a: Scene, b: Scene, *, but: tuple[str, ...] = ()) -> bool:
+    """The same scene but for the name (each study names its members after itself) and the dotted fields
+    `but` (e.g. "numerics.n_procs": the same physics run on another number of ranks)."""
     first, second = a.to_dict(), b.to_dict()
-    first.pop("name", None)
-    second.pop("name", None)
+    for fields in (first, second):
+        fields.pop("name", None)
+        for dotted in but:
+            section, _, key = dotted.partition(".")
+            fields.get(section, {}).pop(key, None)
     return first == second
 
 

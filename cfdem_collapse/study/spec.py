@@ -81,7 +81,7 @@ PRESET_AXES = ("regime", "size", "resolution", *EXPERIMENT_AXES)
 #: The axis that chooses how a member is run, not what is simulated: its `collapse run --engine`.
 ENGINE_AXIS = "engine"
 ENGINES = tuple(Engine)
-_TOP_KEYS = {"name", "description", "reference", "engine", "base", "set", "axes", "members"}
+_TOP_KEYS = {"name", "description", "reference", "engine", "continues", "base", "set", "axes", "members"}
 
 
 @dataclass(frozen=True)
@@ -110,6 +110,9 @@ class StudySpec:
     members: list[dict[str, Any]] = field(default_factory=list)
     reference: str | None = None
     engine: str = "auto"
+    #: A shipped study whose committed members this one continues: those with this study's scene at their
+    #: own values of its axes join its convergence analysis (`convergence.continued_members`).
+    continues: str | None = None
 
     @property
     def varied(self) -> list[str]:
@@ -187,6 +190,9 @@ def parse_spec(text: str, origin: Path) -> StudySpec:
     reference = data.get("reference")
     if reference is not None and not isinstance(reference, str):
         problems.append(f"reference = {reference!r}: give a member's id (a string)")
+    continues = data.get("continues")
+    if continues is not None and (not isinstance(continues, str) or continues not in shipped_specs()):
+        problems.append(f"continues = {continues!r}: name a shipped study, one of {sorted(shipped_specs())}")
     if problems:
         raise StudyError("\n".join(f"{origin}: {line}" for line in problems))
     return StudySpec(
@@ -199,6 +205,7 @@ def parse_spec(text: str, origin: Path) -> StudySpec:
         members=members,
         reference=reference,
         engine=str(engine),
+        continues=continues,
     )
 
 

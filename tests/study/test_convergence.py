@@ -1,9 +1,10 @@
 """The extrapolation to h_i / d_p -> inf (study/convergence.py): it recovers a known limit and order, its
-uncertainty covers the limit under noise, it refuses a sequence no order p > 0 fits, and on the committed dry
-accuracy-cost study it says what that study shows."""
+uncertainty covers the limit under noise, it refuses a sequence no order p > 0 fits, on the committed dry
+accuracy-cost study it says what that study shows, and a study that continues it takes its members."""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,8 @@ import pandas as pd
 import pytest
 
 from cfdem_collapse.study.convergence import analyze, extrapolate, groups, resolution_within
+from cfdem_collapse.study.folder import SPEC
+from cfdem_collapse.study.spec import find_spec
 
 RESOLUTIONS = [10.0, 14.0, 20.0, 30.0, 40.0, 50.0]
 COMMITTED = Path(__file__).resolve().parents[2] / "studies/results/accuracy_cost_free-fall/study.csv"
@@ -52,6 +55,7 @@ def test_the_committed_dry_study_is_not_converged_at_j19s_setting(tmp_path: Path
     """accuracy_cost_free-fall, FM at h_i = 10-30 d_p: at J19's E and at E x0.1 no limit is in reach; one group
     per Young's modulus, and analyze writes the table and the figure."""
     members = pd.read_csv(COMMITTED)
+    shutil.copy(COMMITTED.with_name(SPEC), tmp_path / SPEC)
     found = groups(members)
     assert sorted(key["particles.youngs_modulus"] for key, _ in found) == [2.5e6, 2.5e7, 2.5e8]
     written = analyze(tmp_path, members)
@@ -61,3 +65,21 @@ def test_the_committed_dry_study_is_not_converged_at_j19s_setting(tmp_path: Path
     assert runout.loc[2.5e8, "limit"] != runout.loc[2.5e8, "limit"]  # NaN: no limit
     assert runout.loc[2.5e7, "limit"] != runout.loc[2.5e7, "limit"]
     assert (tmp_path / "figures/convergence.png").stat().st_size > 10_000
+
+
+def test_a_continuing_study_takes_the_members_that_are_its_own_scenes(tmp_path: Path) -> None:
+    """convergence_free-fall continues accuracy_cost_free-fall: of its 12 members only the four at J19's E are
+    convergence_free-fall's scene at their resolution (run on one rank, not two); they form its group even
+    before any of its own members has finished."""
+    shutil.copy(find_spec("convergence_free-fall"), tmp_path / SPEC)
+    own = pd.DataFrame({"id": ["FM-r40", "FM-r50"], "resolution": [40, 50], "state": ["running", "pending"]})
+    for quantity in ("runout", "t_95", "t_arrest"):
+        own[quantity] = np.nan
+    analyze(tmp_path, own)
+    table = pd.read_csv(tmp_path / "convergence.csv")
+    assert list(table["quantity"]) == ["runout", "t_95", "t_arrest"]
+    assert set(table["sources"]) == {"accuracy_cost_free-fall"}
+    runout = table.set_index("quantity").loc["runout"]
+    assert runout["resolutions"] == "10 14 20 30"
+    committed = pd.read_csv(COMMITTED).set_index("id")
+    assert runout["values"].split()[-1] == f"{committed.loc['FM-r30-E2.5e8', 'runout']:.4g}"

@@ -114,6 +114,13 @@ def test_a_member_with_its_own_engine_reuses_only_a_run_of_that_engine() -> None
     assert _same_run(run, builtin) and not _same_run(run, cfdem)  # the same scene, but not the same engine
 
 
+def test_a_study_continues_only_a_shipped_one() -> None:
+    body = '[base]\nregime = "free-fall"\nsize = "M"\n[axes]\nresolution = [40]\n'
+    assert spec('continues = "accuracy_cost_free-fall"\n' + body).continues == "accuracy_cost_free-fall"
+    with pytest.raises(StudyError, match="continues = 'accuracy_cost_dry': name a shipped study"):
+        spec('continues = "accuracy_cost_dry"\n' + body)
+
+
 def test_unknown_reference_and_duplicate_ids() -> None:
     with pytest.raises(StudyError, match="reference = 'FM-r9': no such member"):
         expand(spec('reference = "FM-r9"\n[base]\nregime = "free-fall"\nsize = "M"\n[axes]\nresolution = [6]\n'))
