@@ -12,7 +12,9 @@ the step costs), the new solver's split (momentum predictor / pressure solves / 
 correctors), the CG iterations per corrector, and the largest differences of U and p between the two.
 Both solve tightly (controls.TIGHT, 2 correctors). A third run solves as the coupler's engine does, to
 the rendered case's system/fvSolution (cfdemSolverPiso's: 4 correctors, p tolerance 1e-7 relTol 0.05,
-pFinal relTol 0, U 1e-7): its cost, and its differences to the tight solve.
+pFinal relTol 0, U 1e-7): its cost, and its differences to the tight solve. A fourth solves the same with
+`piso.PisoSolver` on the box's own axes (z, the periodic width of 5 cells, innermost) instead of
+`FluidSolver`'s reversed ones (x innermost): what the layout is worth.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_fluid_step.py [--steps 200]
 """
@@ -40,6 +42,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the tests packag
 from cfdem_collapse.case.render import render_case  # noqa: E402
 from cfdem_collapse.coupler import fluid as fluid_mod  # noqa: E402
 from cfdem_collapse.coupler.fluid.controls import from_fv_solution  # noqa: E402
+from cfdem_collapse.coupler.fluid.piso import PisoSolver  # noqa: E402
 from cfdem_collapse.scene import presets  # noqa: E402
 from tests.coupler import csr_reference_fluid as reference_mod  # noqa: E402
 
@@ -68,10 +71,12 @@ def inputs(shape, n_steps: int, seed: int = 0):
     return h, out
 
 
-def run(mod, shape, n_steps: int, **options):
-    """(solver, last report, wall times, CPU times, reports) of n_steps steps."""
+def run(mod, shape, n_steps: int, solver_class=None, **options):
+    """(solver, last report, wall times, CPU times, reports) of n_steps steps (`solver_class`: mod.FluidSolver)."""
     h, steps = inputs(shape, n_steps)
-    solver = mod.FluidSolver(shape, h, NU, RHO, DT, mod.Boundaries.scene_box(), ddt_alpha=False, **options)
+    solver = (solver_class or mod.FluidSolver)(
+        shape, h, NU, RHO, DT, mod.Boundaries.scene_box(), ddt_alpha=False, **options
+    )
     wall, cpu, reports = [], [], []
     for a, a0, k, us in steps:
         t0, c0 = time.perf_counter(), time.process_time()
@@ -93,12 +98,13 @@ def main() -> None:
     for shape in MESHES:
         res = {}
         runs = (
-            ("matrix-free", fluid_mod, {}),
-            ("reference", reference_mod, {}),
-            ("case fvSol.", fluid_mod, {"controls": case_controls}),
+            ("matrix-free", fluid_mod, None, {}),
+            ("reference", reference_mod, None, {}),
+            ("case fvSol.", fluid_mod, None, {"controls": case_controls}),
+            ("box order", fluid_mod, PisoSolver, {"controls": case_controls}),
         )
-        for name, mod, options in runs:
-            solver, rep, wall, cpu, reports = run(mod, shape, args.steps, **options)
+        for name, mod, solver_class, options in runs:
+            solver, rep, wall, cpu, reports = run(mod, shape, args.steps, solver_class, **options)
             res[name] = (solver, statistics.median(wall[5:]), statistics.median(cpu[5:]))
             print(
                 f"{name:11s} {shape[0]}x{shape[1]}x{shape[2]} ({np.prod(shape)} cells): "
@@ -112,6 +118,8 @@ def main() -> None:
                 print(
                     "            wall split: " + ", ".join(f"{f} {t:.2f} ms" for f, t in zip(SPLIT, split, strict=True))
                 )
+        print(f"    box order / case fvSol.: wall {res['box order'][1] / res['case fvSol.'][1]:.2f}x, "
+              f"CPU {res['box order'][2] / res['case fvSol.'][2]:.2f}x")  # fmt: skip
         for other, base in (("reference", "matrix-free"), ("matrix-free", "case fvSol.")):
             (a, wa, ca), (b, wb, cb) = res[base], res[other]
             du = max(np.abs(a.uf[c] - b.uf[c]).max() for c in range(3))

@@ -232,14 +232,18 @@ def draw(found: list[tuple[dict[str, object], pd.DataFrame]], path: Path, resolu
 def continued_members(spec: StudySpec) -> pd.DataFrame:
     """The finished members of the committed study `spec.continues` (studies/results/<name>: study.toml and
     study.csv) that are members of `spec` at their own values of its axes: the same scene but for the name and
-    `CONTINUED_BUT`. Their study.csv rows, with a ``source`` column naming that study; empty without one."""
+    `CONTINUED_BUT`, run by the engine `spec` names (any, for ``auto``). Their study.csv rows, with a ``source``
+    column naming that study; empty without one."""
     if spec.continues is None:
         return pd.DataFrame()
     folder = studies_dir() / "results" / spec.continues
     if not (folder / "study.csv").is_file() or not (folder / SPEC).is_file():
         raise StudyError(f"continues = {spec.continues!r}: {folder} holds no committed study.csv and {SPEC}")
     rows = pd.read_csv(folder / "study.csv")
-    finished = set(rows.loc[rows["state"] == "finished", "id"])
+    done = rows["state"] == "finished"
+    if spec.engine != "auto" and "engine" in rows:  # the same runs: made by the engine this study asks for
+        done &= rows["engine"] == spec.engine
+    finished = set(rows.loc[done, "id"])
     continued = []
     for member in expand(load_spec(folder / SPEC)):
         values = {axis: member.values[axis] for axis in spec.varied if axis in member.values}

@@ -40,9 +40,10 @@ def pressure_system():
     fluid = FluidSolver(shape, 0.002, 1e-6, 1000.0, 1e-4, Boundaries.scene_box())
     alpha = np.clip(0.7 + 0.3 * rng.standard_normal(shape), 0.4, 1.0)
     fluid.step(alpha, alpha, 1e5 * (1 - alpha), np.zeros(shape + (3,)))
-    b = rng.standard_normal(shape)
+    pressure = fluid.solver._pressure  # on the solver's own (reversed) axes
+    b = rng.standard_normal(shape[::-1])
     b -= b.mean()  # a closed box: only a zero-mean right-hand side has a solution
-    return fluid._pressure, kernels.as_csr(fluid._pressure.stencil), b
+    return pressure, kernels.as_csr(pressure.stencil), b
 
 
 @pytest.mark.parametrize("until", [Convergence(1e-7), Convergence(1e-12), Convergence(0.0, 0.05)])

@@ -53,6 +53,13 @@ def _one_step(mod, kind: str, shape, scheme: str, record: dict | None = None):
     return solver
 
 
+def _in_box_order(A, shape):
+    """A matrix over a grid stored on reversed axes (C order of shape[::-1]) in the C order of `shape`."""
+    reversed_to_box = np.arange(int(np.prod(shape))).reshape(shape).T.ravel()
+    order = np.argsort(reversed_to_box)
+    return A[order][:, order]
+
+
 @pytest.mark.parametrize("kind", ["scene", "bed", "channel", "moving wall, inlet alpha, outlet p"])
 @pytest.mark.parametrize("scheme", ["linear", "upwind", "limitedLinear"])
 def test_stencils_equal_the_assembled_operators(kind: str, scheme: str) -> None:
@@ -60,15 +67,17 @@ def test_stencils_equal_the_assembled_operators(kind: str, scheme: str) -> None:
     record: dict = {}
     old = _one_step(reference, kind, shape, scheme, record)
     new = _one_step(fluid, kind, shape, scheme)
-    offsets = np.cumsum([0] + [int(np.prod(s)) for s in new.F])
+    inner = new.solver  # on the box's axes reversed: its component 2 - c is the box's c
+    offsets = np.cumsum([0] + [int(np.prod(s)) for s in old.F])
     for c in range(3):
         rows = slice(offsets[c], offsets[c + 1])
-        A_old, A_new = record["A"][rows, rows], kernels.as_csr(new._stencils[c])
+        A_old = record["A"][rows, rows]
+        A_new = _in_box_order(kernels.as_csr(inner._stencils[2 - c]), old.F[c])
         scale = abs(A_old).max()
         assert abs(A_new - A_old).max() < 1e-12 * scale, (c, abs(A_new - A_old).max() / scale)
-        b_old, b_new = record["b"][rows], new._rhs[c].ravel()
+        b_old, b_new = record["b"][rows], inner._rhs[2 - c].T.ravel()
         assert np.abs(b_new - b_old).max() < 1e-12 * np.abs(b_old).max()
-    P_old, P_new = record["P"], kernels.as_csr(new._pressure.stencil)
+    P_old, P_new = record["P"], _in_box_order(kernels.as_csr(inner._pressure.stencil), shape)
     assert abs(P_new - P_old).max() < 1e-12 * abs(P_old).max()
     # the solutions agree to the solvers' tolerances (CG: 1e-10 relative residual)
     for c in range(3):

@@ -24,7 +24,7 @@ Discretisation
 --------------
 Uniform Cartesian box of cubic cells (edge h), staggered (MAC) grid (`grid`): p, eps, Ksl, Us at
 cell centres, component c of U on the faces normal to c, so the face flux needs no Rhie-Chow
-interpolation. One time step (`piso.FluidSolver.step`), as cfdemSolverPiso's PISO loop:
+interpolation. One time step (`piso.PisoSolver.step`), as cfdemSolverPiso's PISO loop:
 
 1. momentum predictor (`kernels.momentum_system`, UEqn.H): Euler, convection with the old flux
    (``linear``, ``upwind`` or ``limitedLinear``), ``-div(eps nu grad U)``, implicit Ksl/rho, the
@@ -40,12 +40,14 @@ is removed and reported as `StepReport.incompatibility`.
 
 Modules: `boundaries` (the conditions of each box face), `grid` (MAC-grid interpolation and
 differences for the coupling fields), `kernels` (the compiled stencils), `pressure` (the pressure
-solve), `piso` (`FluidSolver`, `StepReport`), `openfoam` (blockMeshDict and volFields via foamlib).
+solve), `piso` (`PisoSolver`, `StepReport`), `solver` (`FluidSolver`: the box's axes reversed
+for the kernels), `openfoam` (blockMeshDict and volFields via foamlib).
 """
 
 from .boundaries import BC, PATCH_NAMES, Boundaries, Inlet, Outlet, Periodic, Wall
 from .openfoam import blockmesh_dict
-from .piso import FluidSolver, StepReport
+from .piso import StepReport
+from .solver import FluidSolver
 
 __all__ = [
     "BC",

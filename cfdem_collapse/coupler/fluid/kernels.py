@@ -46,6 +46,7 @@ __all__ = [
     "outlet_zero_gradient",
     "pressure_rhs",
     "pressure_stencil",
+    "residual",
     "residual_and_norm_factor",
     "subtract_pressure_gradient",
 ]
@@ -129,10 +130,14 @@ def cells_to_faces(x, ax, periodic, out):
                 a, b = lo[j], hi[j]
                 for k in range(n2):
                     out[i, j, k] = 0.5 * (x[i, a, k] + x[i, b, k])
-    else:
+    else:  # along the rows: the pairs (k - 1, k) between the ends without the table
+        inside = min(x.shape[2], n2)
         for i in range(n0):
             for j in range(n1):
-                for k in range(n2):
+                out[i, j, 0] = 0.5 * (x[i, j, lo[0]] + x[i, j, hi[0]])
+                for k in range(1, inside):
+                    out[i, j, k] = 0.5 * (x[i, j, k - 1] + x[i, j, k])
+                for k in range(inside, n2):
                     out[i, j, k] = 0.5 * (x[i, j, lo[k]] + x[i, j, hi[k]])
 
 
@@ -151,41 +156,67 @@ def neighbour_table(shape, periodic):
 
 
 @numba.njit(cache=True, inline="always")
-def _neighbour_sum(S, x, P):
-    """sum_d lower[d, P] x[P - e_d] + upper[d, P] x[P + e_d] (wrapped on periodic axes); branch-free."""
-    i, j, k = P
+def _across_rows(S, x, i, j, out):
+    """out[k] = the axis-0 and axis-1 terms of the neighbour sum (`_row_neighbour_sums`) at every k of row (i, j)."""
     t = S.neighbours
     lo, up = S.lower, S.upper
-    return (
-        lo[0, i, j, k] * x[t[0, 0, i], j, k]
-        + up[0, i, j, k] * x[t[0, 1, i], j, k]
-        + lo[1, i, j, k] * x[i, t[1, 0, j], k]
-        + up[1, i, j, k] * x[i, t[1, 1, j], k]
-        + lo[2, i, j, k] * x[i, j, t[2, 0, k]]
-        + up[2, i, j, k] * x[i, j, t[2, 1, k]]
-    )
+    im, ip, jm, jp = t[0, 0, i], t[0, 1, i], t[1, 0, j], t[1, 1, j]
+    for k in range(x.shape[2]):
+        out[k] = (
+            lo[0, i, j, k] * x[im, j, k]
+            + up[0, i, j, k] * x[ip, j, k]
+            + lo[1, i, j, k] * x[i, jm, k]
+            + up[1, i, j, k] * x[i, jp, k]
+        )
+
+
+@numba.njit(cache=True, inline="always")
+def _along_row_at(S, x, i, j, k, km, kp, partial):
+    """The neighbour sum at (i, j, k) from its axis-0/1 part `partial` and the row's neighbours km, kp."""
+    return partial + S.lower[2, i, j, k] * x[i, j, km] + S.upper[2, i, j, k] * x[i, j, kp]
+
+
+@numba.njit(cache=True, inline="always")
+def _row_neighbour_sums(S, x, i, j, out):
+    """out[k] = sum_d lower[d, P] x[P - e_d] + upper[d, P] x[P + e_d] at P = (i, j, k), for the whole row.
+
+    Summed in the order d = 0, 1, 2, lower before upper; wrapped on periodic axes, the neighbour table's
+    cell itself (its coefficient 0) at a non-periodic end. The kernels' innermost loop: the row's two
+    ends take their neighbours from the table, the cells between them k -/+ 1, so that loop has no
+    index table and vectorises.
+    """
+    _across_rows(S, x, i, j, out)
+    t = S.neighbours
+    last = x.shape[2] - 1
+    out[0] = _along_row_at(S, x, i, j, 0, t[2, 0, 0], t[2, 1, 0], out[0])
+    for k in range(1, last):
+        out[k] = _along_row_at(S, x, i, j, k, k - 1, k + 1, out[k])
+    if last > 0:
+        out[last] = _along_row_at(S, x, i, j, last, t[2, 0, last], t[2, 1, last], out[last])
 
 
 @numba.njit(cache=True)
 def apply_stencil(S, x, out):
     """out = S x."""
     n0, n1, n2 = x.shape
+    row = np.empty(n2)
     for i in range(n0):
         for j in range(n1):
+            _row_neighbour_sums(S, x, i, j, row)
             for k in range(n2):
-                P = (i, j, k)
-                out[P] = S.diag[P] * x[P] + _neighbour_sum(S, x, P)
+                out[i, j, k] = S.diag[i, j, k] * x[i, j, k] + row[k]
 
 
 @numba.njit(cache=True)
 def off_diagonal_solve(S, b, x, out):
     """out = (b - offdiag(S) x) / diag(S): HbyA of cfdemSolverPiso/pEqn.H (``UEqn.H()/UEqn.A()``)."""
     n0, n1, n2 = x.shape
+    row = np.empty(n2)
     for i in range(n0):
         for j in range(n1):
+            _row_neighbour_sums(S, x, i, j, row)
             for k in range(n2):
-                P = (i, j, k)
-                out[P] = (b[P] - _neighbour_sum(S, x, P)) / S.diag[P]
+                out[i, j, k] = (b[i, j, k] - row[k]) / S.diag[i, j, k]
 
 
 @numba.njit(cache=True, inline="always")
@@ -208,16 +239,34 @@ def residual_and_norm_factor(S, b, x, r):
     xbar = np.mean(x)
     total = 0.0
     norm_factor = 1e-20
+    row = np.empty(n2)
     for i in range(n0):
         for j in range(n1):
+            _row_neighbour_sums(S, x, i, j, row)
             for k in range(n2):
                 P = (i, j, k)
-                ax = S.diag[P] * x[P] + _neighbour_sum(S, x, P)
+                ax = S.diag[P] * x[P] + row[k]
                 a_xbar = xbar * _coefficient_sum(S, P)
                 r[P] = b[P] - ax
                 total += abs(r[P])
                 norm_factor += abs(ax - a_xbar) + abs(b[P] - a_xbar)
     return total, norm_factor
+
+
+@numba.njit(cache=True)
+def residual(S, b, x, r):
+    """r = b - S x; returns sum |r|."""
+    n0, n1, n2 = x.shape
+    total = 0.0
+    row = np.empty(n2)
+    for i in range(n0):
+        for j in range(n1):
+            _row_neighbour_sums(S, x, i, j, row)
+            for k in range(n2):
+                ri = b[i, j, k] - S.diag[i, j, k] * x[i, j, k] - row[k]
+                r[i, j, k] = ri
+                total += abs(ri)
+    return total
 
 
 @numba.njit(cache=True)
@@ -233,14 +282,7 @@ def jacobi(S, b, x, r, tolerance, rel_tol, max_sweeps):
     previous = np.inf
     for sweep in range(max_sweeps + 1):
         if sweep > 0:
-            total = 0.0
-            for i in range(n0):
-                for j in range(n1):
-                    for k in range(n2):
-                        P = (i, j, k)
-                        ri = b[P] - S.diag[P] * x[P] - _neighbour_sum(S, x, P)
-                        r[P] = ri
-                        total += abs(ri)
+            total = residual(S, b, x, r)
         if total < limit:
             return sweep
         if sweep == max_sweeps or (sweep >= 2 and total > 0.1 * previous):
@@ -284,13 +326,14 @@ def _cv_face(F, gamma, u, j, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_h
 
 
 @numba.njit(cache=True, inline="always")
-def _limiter(Fj, j, delta, inner, periodic, nf):
-    """F (U_f^limitedLinear - U_f^upwind) on face j: 0.5 psi(r) (U_down - U_up) F, r = upstream jump / jump."""
+def _limiter(Fj, j, delta, inner, periodic, nf, a, b):
+    """F (U_f^limitedLinear - U_f^upwind) on face j of line (a, b): 0.5 psi(r) (U_down - U_up) F, r = upstream
+    jump / jump (the jump across face j at delta[j + 1, a, b])."""
     up = j - 1 if Fj > 0 else j + 1
     if periodic:
         up = up % nf
-    dj = delta[j + 1]
-    ratio = delta[up + 1] / dj if abs(dj) > 1e-300 else 0.0
+    dj = delta[j + 1, a, b]
+    ratio = delta[up + 1, a, b] / dj if abs(dj) > 1e-300 else 0.0
     sg = 1.0 if Fj > 0 else (-1.0 if Fj < 0 else 0.0)
     return inner[j] * Fj * (0.5 * _limited_linear(ratio) * sg * dj)
 
@@ -320,8 +363,29 @@ def _assemble_row(i, a, b, jl, jr, face_lo, face_hi, T, diag, lower, upper, rhs,
         upper[i, a, b] = hi
     if scheme == LIMITED_LINEAR:
         nf = delta.shape[0] - 2
-        r += (_limiter(FL, jl, delta, inner, periodic, nf) - _limiter(FR, jr, delta, inner, periodic, nf)) / h
+        left = _limiter(FL, jl, delta, inner, periodic, nf, a, b)
+        r += (left - _limiter(FR, jr, delta, inner, periodic, nf, a, b)) / h
     rhs[i, a, b] += r
+
+
+@numba.njit(cache=True)
+def _jumps(u, j, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi, out):
+    """out[a, b] = the jump of u across CV face j of every line (a, b): u_j - u_(j-1), wrapped if periodic; on a
+    box face the wall/inlet value (ghost) or, at an outlet, zero gradient beyond; 0 on the end faces of d = c."""
+    m, A, B = u.shape
+    if periodic or 0 < j < m:
+        above, below = j % m, (j - 1) % m
+        for a in range(A):
+            for b in range(B):
+                out[a, b] = u[above, a, b] - u[below, a, b]
+    elif j == 0 and kind_lo != NO_BOUNDARY:
+        for a in range(A):
+            for b in range(B):
+                out[a, b] = u[0, a, b] if kind_lo == OUTLET else u[0, a, b] - ghost_lo
+    elif j == m and kind_hi != NO_BOUNDARY:
+        for a in range(A):
+            for b in range(B):
+                out[a, b] = -u[m - 1, a, b] if kind_hi == OUTLET else ghost_hi - u[m - 1, a, b]
 
 
 _LINES = "float64[:, :, :]"
@@ -340,7 +404,7 @@ def add_direction(
     (m, A, B) over the unknowns. F, gamma, T over the CV faces, face j lying between unknowns j - 1
     and j ((m + 1, A, B); (m, A, B) and wrapped if `periodic`): F the superficial flux eps U of the
     old velocity [m/s], gamma = eps nu / h^2 [1/s], T the explicit stress flux [m/s^2]
-    (`piso.FluidSolver._cv_terms`). Real CV faces are first..last; on a box face (kind_lo / kind_hi a
+    (`piso.PisoSolver._cv_terms`). Real CV faces are first..last; on a box face (kind_lo / kind_hi a
     `FaceKind`, or NO_BOUNDARY) a Wall/Inlet gives u its value ghost_lo / ghost_hi half a cell
     away (gamma doubled), an Outlet zero gradient (no flux, no diffusion).
 
@@ -354,48 +418,41 @@ def add_direction(
     if periodic and m == 1:
         return  # a single cell across a periodic axis: no flux
     nf = F.shape[0]
-    delta = np.zeros(nf + 2)  # jump across face j at delta[j + 1]; 0 beyond the ends (no upstream face)
     inner = np.zeros(nf)  # 1 where the limitedLinear correction applies
     for j in range(nf):
         inner[j] = 1.0 if periodic or first < j < last else 0.0
+    # plane by plane along d, every loop over (a, b) innermost: contiguous in memory unless d is the last axis
+    delta = np.zeros((nf + 2, A, B))  # jump across face j at delta[j + 1]; 0 beyond the ends (no upstream face)
+    for j in range(nf):
+        _jumps(u, j, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi, delta[j + 1])
     lo_end, hi_end = (0, m) if periodic else (1, m - 1)  # rows whose two faces are both inner faces
-    w_lo, w_hi, correction = np.zeros(nf), np.zeros(nf), np.zeros(nf)
-    for a in range(A):
-        for b in range(B):
-            if periodic:
-                delta[1] = u[0, a, b] - u[m - 1, a, b]
-                for j in range(1, m):
-                    delta[j + 1] = u[j, a, b] - u[j - 1, a, b]
-            else:
-                for j in (0, m):
-                    delta[j + 1] = _cv_face(F, gamma, u, j, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi)[2]
-                for j in range(1, m):
-                    delta[j + 1] = u[j, a, b] - u[j - 1, a, b]
-            # rows whose two faces are inner faces: per face once, the convective weight as the lower
-            # (w_lo) and as the upper (w_hi) face of a row and the limitedLinear correction; then the
-            # rows in a branch-free loop (the same terms as `_assemble_row`)
-            for j in range(lo_end, nf - lo_end):
-                Fj = F[j, a, b]
+    correction = np.zeros((nf, A, B))  # the limitedLinear correction of each inner face
+    if scheme == LIMITED_LINEAR:
+        for j in range(lo_end, nf - lo_end):
+            for a in range(A):
+                for b in range(B):
+                    correction[j, a, b] = _limiter(F[j, a, b], j, delta, inner, periodic, nf, a, b)
+    for i in range(lo_end, hi_end):  # the same terms as `_assemble_row`, without its box faces
+        jr = i + 1 - (m if periodic and i == m - 1 else 0)
+        for a in range(A):
+            for b in range(B):
+                FL, FR = F[i, a, b], F[jr, a, b]
                 if scheme == LINEAR:
-                    w_lo[j] = 0.5 * Fj / h
-                    w_hi[j] = 0.5 * Fj / h
+                    wL, wR = 0.5 * FL / h, 0.5 * FR / h
                 else:
-                    w_lo[j] = max(Fj, 0.0) / h
-                    w_hi[j] = min(Fj, 0.0) / h
-                correction[j] = _limiter(Fj, j, delta, inner, periodic, nf) if scheme == LIMITED_LINEAR else 0.0
-            for i in range(lo_end, hi_end):
-                jr = i + 1 - (m if periodic and i == m - 1 else 0)
+                    wL, wR = max(FL, 0.0) / h, min(FR, 0.0) / h
                 GL, GR = gamma[i, a, b], gamma[jr, a, b]
-                wL, wR = w_lo[i], w_hi[jr]
                 diag[i, a, b] += GL + GR + wL - wR
                 lower[i, a, b] = -(GL + wL)
                 upper[i, a, b] = wR - GR
                 r = (T[jr, a, b] - T[i, a, b]) / h
-                r += (correction[i] - correction[jr]) / h
+                r += (correction[i, a, b] - correction[jr, a, b]) / h
                 rhs[i, a, b] += r
-            if periodic:
-                continue
-            for i in (0, m - 1):  # next to a box face
+    if periodic:
+        return
+    for i in (0, m - 1):  # next to a box face
+        for a in range(A):
+            for b in range(B):
                 fl = _cv_face(F, gamma, u, i, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi)
                 fh = _cv_face(F, gamma, u, i + 1, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi)
                 _assemble_row(

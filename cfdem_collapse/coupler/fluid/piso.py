@@ -1,27 +1,26 @@
-"""`FluidSolver`: one PISO step of cfdemSolverPiso (model A or B) on the staggered grid; see the package docstring."""
+"""`PisoSolver`: one PISO step of cfdemSolverPiso (model A or B) on the staggered grid; see the package docstring.
+
+The solver works in the order of its arrays' axes, whatever they are in the box: `solver.FluidSolver` runs
+it on the box's axes reversed, (z, y, x), so that the kernels' innermost loop runs along x, the long axis.
+"""
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from cfdem_collapse.scene.definition import ContinuityForm, ModelType
+from cfdem_collapse.scene.definition import ModelType
 
-from . import grid, kernels, openfoam
+from . import grid, kernels
 from .boundaries import Boundaries, Inlet, Outlet, Wall
 from .controls import TIGHT, SolverControls
 from .pressure import PressureSolver
 
-__all__ = ["FluidSolver", "MAX_JACOBI_SWEEPS", "SCHEMES", "StepReport"]
-
-if TYPE_CHECKING:
-    from cfdem_collapse.coupler.settings import CouplingSettings
+__all__ = ["MAX_JACOBI_SWEEPS", "PisoSolver", "SCHEMES", "StepReport"]
 
 #: Convection schemes by name (fvSchemes div(phi,U)).
 SCHEMES = {"linear": kernels.LINEAR, "upwind": kernels.UPWIND, "limitedLinear": kernels.LIMITED_LINEAR}
@@ -31,7 +30,7 @@ MAX_JACOBI_SWEEPS = 30
 
 @dataclass
 class StepReport:
-    """Diagnostics of one `FluidSolver.step`."""
+    """Diagnostics of one `PisoSolver.step`."""
 
     #: sum |d eps/dt + div(eps U)| V_c / V_total [1/s] of the continuity equation as solved (with
     #: ``ddt_alpha=False`` the d eps/dt term is 0, as cfdemSolverPiso's default)
@@ -52,8 +51,11 @@ class StepReport:
     incompatibility: float = 0.0  #: mean of the removed pressure-RHS part (closed boxes only) [1/s]
 
 
-class FluidSolver:
+class PisoSolver:
     """Volume-averaged incompressible fluid (CFDEM model A or B) on a MAC grid; see the package docstring.
+
+    Axis d of its arrays is axis d of `boundaries` (and velocity component d): a box given in another
+    order of axes is solved here after permuting its arrays, faces and components (`solver.FluidSolver`).
 
     Parameters
     ----------
@@ -170,30 +172,6 @@ class FluidSolver:
             out += np.moveaxis(div, 0, d) / self.h
         return out
 
-    @classmethod
-    def from_settings(
-        cls,
-        shape: tuple[int, int, int],
-        h: float,
-        settings: CouplingSettings,
-        *,
-        boundaries: Boundaries | None = None,
-        controls: SolverControls | None = None,
-    ) -> FluidSolver:
-        """The coupled fluid of `settings` (nu, rho_f, the CFD step, the model type; ``ddt_alpha`` for the
-        continuity form ``b``) in the scene's box (`Boundaries.scene_box`) unless `boundaries` says otherwise."""
-        return cls(
-            shape,
-            h,
-            nu=settings.nu,
-            rho=settings.rho_f,
-            dt=settings.dt,
-            boundaries=boundaries or Boundaries.scene_box(),
-            ddt_alpha=settings.continuity is ContinuityForm.B,  # couplingProperties' useDDTvoidfraction
-            controls=controls or TIGHT,
-            model_type=settings.model_type,
-        )
-
     def _grid_info(self) -> kernels.GridInfo:
         inlet_alpha, outlet_p = np.ones((3, 2)), np.zeros((3, 2))
         for d in range(3):
@@ -218,12 +196,6 @@ class FluidSolver:
     @property
     def shape(self) -> tuple[int, int, int]:
         return self.N
-
-    def cell_centres(self) -> np.ndarray:
-        """(n, 3) cell centres in C order of the (nx, ny, nz) arrays (use .reshape(nx, ny, nz, 3))."""
-        ax = [(np.arange(n) + 0.5) * self.h for n in self.N]
-        X, Y, Z = np.meshgrid(*ax, indexing="ij")
-        return np.stack([X, Y, Z], axis=-1).reshape(-1, 3)
 
     @property
     def u(self) -> np.ndarray:
@@ -578,16 +550,3 @@ class FluidSolver:
         for d in range(3):
             gdiv[..., d] = grid.difference_to_cells(grid.to_faces(divu, d, per[d]), d, per[d]) / h
         return self.rho * self.nu * (lap + (2.0 / 3.0) * gdiv)
-
-    # ---------------------------------------------------------------- OpenFOAM output
-    def write_openfoam(self, time_dir: Path | str, write_rho: bool = True) -> list[Path]:
-        """Write U, p, voidfraction, Us, Ksl (and rho) as OpenFOAM volFields into time_dir (`openfoam`)."""
-        time_dir = Path(time_dir)
-        time_dir.mkdir(parents=True, exist_ok=True)
-        fields = {"U": self.u, "p": self.p, "voidfraction": self.alpha, "Us": self.us, "Ksl": self.ksl}
-        if write_rho:
-            fields["rho"] = np.full(self.N, self.rho)
-        return [
-            openfoam.write_field(time_dir, name, np.asarray(v, float).reshape(self.N + np.shape(v)[3:]), self.bc)
-            for name, v in fields.items()
-        ]

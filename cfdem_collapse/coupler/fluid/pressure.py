@@ -32,7 +32,14 @@ import numba
 import numpy as np
 
 from .controls import Convergence
-from .kernels import Stencil, _neighbour_sum, neighbour_table, residual_and_norm_factor
+from .kernels import (
+    Stencil,
+    _across_rows,
+    _along_row_at,
+    _row_neighbour_sums,
+    neighbour_table,
+    residual_and_norm_factor,
+)
 
 __all__ = ["Hierarchy", "MAX_COARSE_CELLS", "PRE_SWEEPS", "PressureSolver", "finest", "new_hierarchy", "pcg", "rebuild"]
 
@@ -208,45 +215,50 @@ def rebuild(H):
 
 
 @numba.njit(cache=True)
-def _gauss_seidel(S, inverse_diag, b, x, forward):
+def _gauss_seidel(S, inverse_diag, b, x, forward, row):
     """One lexicographic Gauss-Seidel sweep on S x = b (forward, or backward: its adjoint).
 
-    The innermost loop is written out per direction (a run-time index mapping there costs ~1.5x)
-    and multiplies by the stored 1 / diag (a division per cell costs ~2x).
+    Per row (i0, i1) the terms of the rows around it first (`kernels._across_rows`: those rows are not
+    changed by this one's update), then the cells of the row in order, each with its updated
+    predecessor: the point-by-point sweep, to the last bit. It multiplies by the
+    stored 1 / diag (a division per cell costs ~2x). ``row``: work array of the row's length.
     """
     n0, n1, n2 = x.shape
+    t = S.neighbours
+    last = n2 - 1
     for t0 in range(n0):
         i0 = t0 if forward else n0 - 1 - t0
         for t1 in range(n1):
             i1 = t1 if forward else n1 - 1 - t1
-            if forward:
-                for i2 in range(n2):
-                    x[i0, i1, i2] = (b[i0, i1, i2] - _neighbour_sum(S, x, (i0, i1, i2))) * inverse_diag[i0, i1, i2]
-            else:
-                for i2 in range(n2 - 1, -1, -1):
-                    x[i0, i1, i2] = (b[i0, i1, i2] - _neighbour_sum(S, x, (i0, i1, i2))) * inverse_diag[i0, i1, i2]
+            _across_rows(S, x, i0, i1, row)
+            for step in range(n2):
+                k = step if forward else last - step
+                km = k - 1 if 0 < k else t[2, 0, k]
+                kp = k + 1 if k < last else t[2, 1, k]
+                x[i0, i1, k] = (b[i0, i1, k] - _along_row_at(S, x, i0, i1, k, km, kp, row[k])) * inverse_diag[i0, i1, k]
 
 
 @numba.njit(cache=True)
 def _vcycle(H, b, out):
     """out = V-cycle approximation of S^-1 b (b, out: finest-level arrays)."""
     nlev = len(H.shapes)
+    row = np.empty(H.shapes[0, 2])  # the rows of every level are no longer than the finest's
     _vector(H, H.b, 0)[:] = b
     for lev in range(nlev - 1):
         S = _level(H, lev)
         x, bl = _vector(H, H.x, lev), _vector(H, H.b, lev)
         x[:] = 0.0
         for _ in range(PRE_SWEEPS):
-            _gauss_seidel(S, _vector(H, H.inverse_diag, lev), bl, x, True)
+            _gauss_seidel(S, _vector(H, H.inverse_diag, lev), bl, x, True, row)
         bc = _vector(H, H.b, lev + 1)
         bc[:] = 0.0
         c0, c1, c2 = H.coarse_index[lev, 0], H.coarse_index[lev, 1], H.coarse_index[lev, 2]
         n0, n1, n2 = x.shape
         for i0 in range(n0):
             for i1 in range(n1):
+                _row_neighbour_sums(S, x, i0, i1, row)
                 for i2 in range(n2):
-                    P = (i0, i1, i2)
-                    res = bl[P] - S.diag[P] * x[P] - _neighbour_sum(S, x, P)
+                    res = bl[i0, i1, i2] - S.diag[i0, i1, i2] * x[i0, i1, i2] - row[i2]
                     bc[c0[i0], c1[i1], c2[i2]] += res
     o0 = H.offsets[nlev - 1]
     m = H.coarsest_inverse.shape[0]
@@ -265,7 +277,7 @@ def _vcycle(H, b, out):
                 for i2 in range(n2):
                     x[i0, i1, i2] += xc[c0[i0], c1[i1], c2[i2]]
         for _ in range(PRE_SWEEPS):
-            _gauss_seidel(S, _vector(H, H.inverse_diag, lev), bl, x, False)
+            _gauss_seidel(S, _vector(H, H.inverse_diag, lev), bl, x, False, row)
     out[:] = _vector(H, H.x, 0)
 
 
@@ -282,6 +294,7 @@ def pcg(H, b, x, tolerance, rel_tol, maxiter, r, z, p, q):
     total, norm_factor = residual_and_norm_factor(S, b, x, r)
     limit = max(tolerance, rel_tol * total / norm_factor) * norm_factor
     n0, n1, n2 = b.shape
+    row = np.empty(n2)
     rho_prev = 1.0
     for it in range(maxiter):
         if total < limit:
@@ -303,11 +316,11 @@ def pcg(H, b, x, tolerance, rel_tol, maxiter, r, z, p, q):
         pq = 0.0
         for i0 in range(n0):
             for i1 in range(n1):
+                _row_neighbour_sums(S, p, i0, i1, row)
                 for i2 in range(n2):
-                    P = (i0, i1, i2)
-                    v = S.diag[P] * p[P] + _neighbour_sum(S, p, P)
-                    q[P] = v
-                    pq += p[P] * v
+                    v = S.diag[i0, i1, i2] * p[i0, i1, i2] + row[i2]
+                    q[i0, i1, i2] = v
+                    pq += p[i0, i1, i2] * v
         a = rho / pq
         total = 0.0
         for i0 in range(n0):
