@@ -9,7 +9,10 @@ exit status 2, no traceback. A command that is refused writes nothing.
 from __future__ import annotations
 
 import json
+import signal
+import threading
 from enum import StrEnum
+from types import FrameType
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -96,6 +99,21 @@ def _print_version(value: bool) -> None:
         raise typer.Exit()
 
 
+def _interrupt(signum: int, _frame: FrameType | None) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def _stop_on_signals() -> None:
+    """SIGINT, SIGTERM and SIGHUP stop a command as Ctrl-C does (a run stops its solver's process group and records
+    itself interrupted; a study stops its members), also when the shell that started `collapse` in the background
+    left SIGINT ignored, as a non-interactive shell does for `collapse ... &`."""
+    if threading.current_thread() is not threading.main_thread():
+        return  # only the main thread may set handlers (a command invoked from another thread keeps them)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    for stop in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(stop, _interrupt)
+
+
 @app.callback()
 def main(
     version: Annotated[
@@ -103,6 +121,7 @@ def main(
     ] = False,
 ) -> None:
     """Immersed granular column collapses (Jing et al. 2019) with LIGGGHTS, OpenFOAM and CFDEMcoupling."""
+    _stop_on_signals()
 
 
 Regime_ = Annotated[Regime | None, typer.Option("--regime", help="flow regime of the preset (J19 Table 1)")]

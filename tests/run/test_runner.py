@@ -127,6 +127,36 @@ def test_interrupt_then_resume(packed: Path, tmp_path: Path) -> None:
     assert json.loads((case / "manifest.json").read_text())["status"] == "finished"
 
 
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM])
+def test_a_run_started_in_the_background_stops_with_its_solver(packed: Path, tmp_path: Path, stop) -> None:
+    """`collapse run ... &` from a script starts with SIGINT ignored; kill -INT and kill -TERM still stop it as
+    Ctrl-C does: the run records itself interrupted and no LIGGGHTS it started is left running in the case."""
+    case = copy_case(packed, tmp_path / stop.name)
+    process = subprocess.Popen(
+        [str(COLLAPSE), "run", str(case)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),  # what `&` in a script gives
+    )
+    deadline = time.time() + 300
+    while not list((case / RESTART_DIR).glob("run.*.restart")) and time.time() < deadline:
+        time.sleep(0.2)
+    process.send_signal(stop)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode != 0 and "interrupted" in stderr, stderr
+    assert json.loads((case / "manifest.json").read_text())["status"] == "interrupted"
+    left = [p for p in Path("/proc").iterdir() if p.name.isdigit() and _cwd(p).is_relative_to(case)]
+    assert not left, [(p / "cmdline").read_bytes() for p in left]
+
+
+def _cwd(process: Path) -> Path:
+    try:
+        return (process / "cwd").readlink()
+    except OSError:  # gone, or not ours to read
+        return Path("/")
+
+
 def test_an_interrupt_between_two_commands_leaves_the_run_interrupted(tmp_path: Path) -> None:
     """Ctrl-C after a command has ended and before the next is recorded (here while the runner asks what runs
     next, as after a packing attempt): the manifest says interrupted and the finished command is kept, so the run
