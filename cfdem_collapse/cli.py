@@ -12,8 +12,8 @@ import json
 import signal
 import threading
 from enum import StrEnum
-from types import FrameType
 from pathlib import Path
+from types import FrameType
 from typing import Annotated, Any
 
 import typer
