@@ -89,3 +89,30 @@ def test_cells_to_faces_is_the_mean_of_each_faces_two_cells(periodic: bool, ax: 
     out = np.empty(shape)
     kernels.cells_to_faces(x, ax, periodic, out)
     assert np.array_equal(out, grid.to_faces(x, ax, periodic))
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+@pytest.mark.parametrize("ax", [0, 1, 2])
+def test_differences_and_cv_faces_are_the_grids(periodic: bool, ax: int) -> None:
+    """The compiled differences equal grid.difference_to_cells / _to_faces; a cell field on the CV faces of
+    the component normal to ax is the cell field shifted by one (wrapped, or with the two ends untouched)."""
+    from cfdem_collapse.coupler.fluid import grid
+
+    rng = np.random.default_rng(14)
+    cells = rng.standard_normal((4, 5, 6))
+    faces = grid.to_faces(cells, ax, periodic) + rng.standard_normal(grid.to_faces(cells, ax, periodic).shape)
+    out = np.empty(cells.shape)
+    kernels.differences(faces, ax, periodic, True, out)
+    assert np.array_equal(out, grid.difference_to_cells(faces, ax, periodic))
+    out = np.empty(faces.shape)
+    kernels.differences(cells, ax, periodic, False, out)
+    assert np.array_equal(out, grid.difference_to_faces(cells, ax, periodic))
+    shape = list(cells.shape)
+    shape[ax] += 0 if periodic else 2
+    cv = np.full(shape, 7.0)
+    kernels.cells_to_cv_faces(cells, ax, periodic, cv)
+    if periodic:
+        assert np.array_equal(cv, np.roll(cells, 1, axis=ax))
+    else:
+        assert np.array_equal(np.moveaxis(cv, ax, 0)[1:-1], np.moveaxis(cells, ax, 0))
+        assert (np.moveaxis(cv, ax, 0)[[0, -1]] == 7.0).all()

@@ -36,8 +36,10 @@ __all__ = [
     "apply_stencil",
     "as_csr",
     "cells_to_faces",
+    "cells_to_cv_faces",
     "continuity_residual",
     "correct_velocity",
+    "differences",
     "face_conductance",
     "jacobi",
     "neighbour_table",
@@ -139,6 +141,65 @@ def cells_to_faces(x, ax, periodic, out):
                     out[i, j, k] = 0.5 * (x[i, j, k - 1] + x[i, j, k])
                 for k in range(inside, n2):
                     out[i, j, k] = 0.5 * (x[i, j, lo[k]] + x[i, j, hi[k]])
+
+
+@numba.njit(cache=True)
+def _difference_pairs(n, nout, periodic, to_cells):
+    """(upper, lower) points along an axis of n whose difference gives each of the nout outputs (`differences`)."""
+    up, lo = np.empty(nout, np.int64), np.empty(nout, np.int64)
+    for i in range(nout):
+        if to_cells:  # the cell between faces i and i + 1
+            up[i], lo[i] = (i + 1) % n if periodic else i + 1, i
+        elif periodic:  # the face between cells i - 1 and i
+            up[i], lo[i] = i, (i - 1) % n
+        elif 0 < i < n:
+            up[i], lo[i] = i, i - 1
+        else:  # a non-periodic end face: the same point twice, a difference of 0
+            up[i] = lo[i] = min(i, n - 1)
+    return up, lo
+
+
+@numba.njit(cache=True)
+def differences(x, ax, periodic, to_cells, out):
+    """out = the differences of x along ax: face-like to cell-like (the right face minus the left,
+    `grid.difference_to_cells`) if `to_cells`, else cell-like to face-like (the right cell minus the left, 0 on
+    non-periodic end faces, `grid.difference_to_faces`)."""
+    n0, n1, n2 = out.shape
+    up, lo = _difference_pairs(x.shape[ax], out.shape[ax], periodic, to_cells)
+    if ax == 0:
+        for i in range(n0):
+            a, b = up[i], lo[i]
+            for j in range(n1):
+                for k in range(n2):
+                    out[i, j, k] = x[a, j, k] - x[b, j, k]
+    elif ax == 1:
+        for i in range(n0):
+            for j in range(n1):
+                a, b = up[j], lo[j]
+                for k in range(n2):
+                    out[i, j, k] = x[i, a, k] - x[i, b, k]
+    else:
+        for i in range(n0):
+            for j in range(n1):
+                for k in range(n2):
+                    out[i, j, k] = x[i, j, up[k]] - x[i, j, lo[k]]
+
+
+@numba.njit(cache=True)
+def cells_to_cv_faces(cell, ax, periodic, out):
+    """out[j] = cell[j - 1] along ax: a cell field on the CV faces of the component normal to ax (face j lies
+    between that component's unknowns j - 1 and j; wrapped if periodic; the two end faces of a non-periodic axis
+    are left as they are)."""
+    n = cell.shape[ax]
+    first, last = (0, n) if periodic else (1, n + 1)
+    for j in range(first, last):
+        source = (j - 1) % n
+        if ax == 0:
+            out[j, :, :] = cell[source, :, :]
+        elif ax == 1:
+            out[:, j, :] = cell[:, source, :]
+        else:
+            out[:, :, j] = cell[:, :, source]
 
 
 # ---------------------------------------------------------------------------------------------- stencils

@@ -140,6 +140,8 @@ class PisoSolver:
             for c, (S, b) in enumerate(zip(self._stencils, self._b, strict=True))
         ]
         self._scratch = np.zeros(N)
+        self._divergence = np.zeros(N)  # div U^n times h, of the transpose term
+        self._cell_work = (np.zeros(N), np.zeros(N))  # cell fields of `_cv_terms`
         self._ksl_us = np.zeros(N)  # Ksl Us_c of the component being assembled
         self._rhs_p, self._cont, self._zero = np.zeros(N), np.zeros(N), np.zeros(N)
         self._ones = np.ones(N)  # the viscous term's voidfraction under model B
@@ -337,9 +339,11 @@ class PisoSolver:
         scheme = SCHEMES[self.convection]
         divergence = None
         if self.transpose:  # div U^n per cell (times h)
-            divergence = np.zeros(self.N)
-            for e in range(3):
-                divergence += grid.difference_to_cells(self.uf[e], e, per[e])
+            divergence = self._divergence
+            kernels.differences(self.uf[0], 0, per[0], True, divergence)
+            for e in (1, 2):
+                kernels.differences(self.uf[e], e, per[e], True, self._cell_work[0])
+                divergence += self._cell_work[0]
         for c in range(3):
             S, b = self._stencils[c], self._b[c]
             np.divide(self._eps_old[c], self.dt, out=S.diag)
@@ -387,21 +391,21 @@ class PisoSolver:
         F, gamma, T = self._cv[c][d]
         per, h = self.per, self.h
         scale = self.nu / h**2
-        if d == c:
+        if d == c:  # CV face j = cell j - 1
             kernels.cells_to_faces(self._flux[c], c, per[c], F)
-            cell_gamma = alpha * scale
+            one, two = self._cell_work
+            np.multiply(alpha, scale, out=one)
+            kernels.cells_to_cv_faces(one, c, per[c], gamma)
             if divergence is None:
-                cell_T = None
-            else:
-                dudx = grid.difference_to_cells(self.uf[c], c, per[c])
-                cell_T = self.nu * alpha * (dudx - (2.0 / 3.0) * divergence) / h
-            for target, cell in ((gamma, cell_gamma), (T, cell_T)):
-                if cell is None:
-                    target[...] = 0.0
-                elif per[c]:  # CV face j = cell j - 1
-                    target[...] = np.roll(cell, 1, axis=c)
-                else:
-                    np.moveaxis(target, c, 0)[1:-1] = np.moveaxis(cell, c, 0)
+                T[...] = 0.0
+            else:  # nu e (dU_c/dx_c - 2/3 div U) / h, in the order of the expression
+                kernels.differences(self.uf[c], c, per[c], True, two)
+                np.multiply(divergence, 2.0 / 3.0, out=one)
+                np.subtract(two, one, out=two)
+                np.multiply(alpha, self.nu, out=one)
+                np.multiply(one, two, out=two)
+                two /= h
+                kernels.cells_to_cv_faces(two, c, per[c], T)
             return F, gamma, T
         kernels.cells_to_faces(self._flux[d], c, per[c], F)
         edge = self._edge[c][d]
@@ -410,7 +414,8 @@ class PisoSolver:
         if divergence is None:
             T[...] = 0.0
         else:
-            np.multiply(edge, grid.difference_to_faces(self.uf[d], c, per[c]), out=T)
+            kernels.differences(self.uf[d], c, per[c], False, T)
+            T *= edge
             T *= self.nu / h
         return F, gamma, T
 
