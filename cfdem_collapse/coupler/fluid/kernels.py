@@ -368,25 +368,6 @@ def _limited_linear(r):
 
 
 @numba.njit(cache=True, inline="always")
-def _cv_face(F, gamma, u, j, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi):
-    """CV face j of line (a, b): (F, gamma, delta, ghost, boundary); see `add_direction`."""
-    m = u.shape[0]
-    if periodic:
-        jj = j % m
-        return F[jj, a, b], gamma[jj, a, b], u[jj, a, b] - u[(jj - 1) % m, a, b], 0.0, -1
-    if j == 0 and kind_lo != NO_BOUNDARY:
-        if kind_lo == OUTLET:
-            return 0.0, 0.0, u[0, a, b], 0.0, 0
-        return F[0, a, b], 2.0 * gamma[0, a, b], u[0, a, b] - ghost_lo, ghost_lo, 0
-    if j == m and kind_hi != NO_BOUNDARY:
-        if kind_hi == OUTLET:
-            return 0.0, 0.0, -u[m - 1, a, b], 0.0, 1
-        return F[m, a, b], 2.0 * gamma[m, a, b], ghost_hi - u[m - 1, a, b], ghost_hi, 1
-    delta = u[j, a, b] - u[j - 1, a, b] if 0 < j < m else 0.0
-    return F[j, a, b], gamma[j, a, b], delta, 0.0, -1
-
-
-@numba.njit(cache=True, inline="always")
 def _limiter(Fj, j, delta, inner, periodic, nf, a, b):
     """F (U_f^limitedLinear - U_f^upwind) on face j of line (a, b): 0.5 psi(r) (U_down - U_up) F, r = upstream
     jump / jump (the jump across face j at delta[j + 1, a, b])."""
@@ -449,13 +430,7 @@ def _jumps(u, j, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi, out):
                 out[a, b] = -u[m - 1, a, b] if kind_hi == OUTLET else ghost_hi - u[m - 1, a, b]
 
 
-_LINES = "float64[:, :, :]"
-
-
-@numba.njit(
-    f"void({', '.join([_LINES] * 8)}, boolean, int64, int64, int64, int64, float64, float64, int64, float64)",
-    cache=True,
-)
+@numba.njit(cache=True)
 def add_direction(
     F, gamma, T, u, diag, lower, upper, rhs, periodic, first, last, kind_lo, kind_hi, ghost_lo, ghost_hi, scheme, h
 ):
@@ -467,7 +442,9 @@ def add_direction(
     old velocity [m/s], gamma = eps nu / h^2 [1/s], T the explicit stress flux [m/s^2]
     (`piso.PisoSolver._cv_terms`). Real CV faces are first..last; on a box face (kind_lo / kind_hi a
     `FaceKind`, or NO_BOUNDARY) a Wall/Inlet gives u its value ghost_lo / ghost_hi half a cell
-    away (gamma doubled), an Outlet zero gradient (no flux, no diffusion).
+    away (gamma doubled), an Outlet zero gradient (no flux, no diffusion). With NO_BOUNDARY (d = c on a
+    non-periodic axis) the rows 0 and m - 1 are left as they are: their unknowns lie on the box's faces, and
+    the caller gives them rows of their own (`piso.PisoSolver._momentum_predictor`'s identity rows).
 
     Per unit volume (cfdemSolverPiso/UEqn.H, model A): ``sum_f F_f (U_f - u)/h`` with U_f of
     `scheme` (LINEAR: the mean of both sides; UPWIND and LIMITED_LINEAR: the upstream value, the
@@ -488,11 +465,16 @@ def add_direction(
         _jumps(u, j, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi, delta[j + 1])
     lo_end, hi_end = (0, m) if periodic else (1, m - 1)  # rows whose two faces are both inner faces
     correction = np.zeros((nf, A, B))  # the limitedLinear correction of each inner face
-    if scheme == LIMITED_LINEAR:
+    if scheme == LIMITED_LINEAR:  # `_limiter`, its two upstream planes chosen per face by value, not by index
         for j in range(lo_end, nf - lo_end):
+            below, above = ((j - 1) % nf + 1, (j + 1) % nf + 1) if periodic else (j, j + 2)
             for a in range(A):
                 for b in range(B):
-                    correction[j, a, b] = _limiter(F[j, a, b], j, delta, inner, periodic, nf, a, b)
+                    Fj, dj = F[j, a, b], delta[j + 1, a, b]
+                    upstream = delta[below, a, b] if Fj > 0 else delta[above, a, b]
+                    ratio = upstream / dj if abs(dj) > 1e-300 else 0.0
+                    sg = 1.0 if Fj > 0 else (-1.0 if Fj < 0 else 0.0)
+                    correction[j, a, b] = inner[j] * Fj * (0.5 * _limited_linear(ratio) * sg * dj)
     for i in range(lo_end, hi_end):  # the same terms as `_assemble_row`, without its box faces
         jr = i + 1 - (m if periodic and i == m - 1 else 0)
         for a in range(A):
@@ -509,32 +491,21 @@ def add_direction(
                 r = (T[jr, a, b] - T[i, a, b]) / h
                 r += (correction[i, a, b] - correction[jr, a, b]) / h
                 rhs[i, a, b] += r
-    if periodic:
-        return
-    for i in (0, m - 1):  # next to a box face
-        for a in range(A):
-            for b in range(B):
-                fl = _cv_face(F, gamma, u, i, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi)
-                fh = _cv_face(F, gamma, u, i + 1, a, b, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi)
-                _assemble_row(
-                    i,
-                    a,
-                    b,
-                    i,
-                    i + 1,
-                    (fl[0], fl[1], fl[3], fl[4]),
-                    (fh[0], fh[1], fh[3], fh[4]),
-                    T,
-                    diag,
-                    lower,
-                    upper,
-                    rhs,
-                    delta,
-                    inner,
-                    periodic,
-                    scheme,
-                    h,
-                )
+    if periodic or kind_lo == NO_BOUNDARY:
+        return  # no box face along d; the rows 0 and m - 1 are then unknowns on box faces, set by the caller
+    # the two rows next to a box face, each from its two faces' (F, gamma, ghost, which box face): a Wall/Inlet
+    # face carries the wall value half a cell away (gamma doubled), an Outlet no flux and no diffusion
+    outlet_lo, outlet_hi = kind_lo == OUTLET, kind_hi == OUTLET
+    for a in range(A):
+        for b in range(B):
+            box = (0.0, 0.0, 0.0, 0) if outlet_lo else (F[0, a, b], 2.0 * gamma[0, a, b], ghost_lo, 0)
+            inside = (F[1, a, b], gamma[1, a, b], 0.0, -1)
+            _assemble_row(0, a, b, 0, 1, box, inside, T, diag, lower, upper, rhs, delta, inner, periodic, scheme, h)
+            box = (0.0, 0.0, 0.0, 1) if outlet_hi else (F[m, a, b], 2.0 * gamma[m, a, b], ghost_hi, 1)
+            inside = (F[m - 1, a, b], gamma[m - 1, a, b], 0.0, -1)
+            _assemble_row(
+                m - 1, a, b, m - 1, m, inside, box, T, diag, lower, upper, rhs, delta, inner, periodic, scheme, h
+            )
 
 
 @numba.njit(cache=True)
