@@ -137,8 +137,9 @@ Fidelity_ = Annotated[
     str | None,
     typer.Option(
         "--fidelity",
-        help="e.g. 5pct: the cheapest settings within 5% of the reference of the regime's committed accuracy-cost "
-        "study (studies/results/accuracy_cost_<regime>/; J19's h_i = 30 d_p and E where affordable, printed)",
+        help="e.g. 5pct: the coarsest resolution within 5% of the regime's extrapolated runout where a committed "
+        "convergence study has one (studies/results/convergence_*), else the cheapest settings within 5% of the "
+        "reference of its accuracy-cost study (studies/results/accuracy_cost_<regime>/); the choice is printed",
     ),
 ]
 
@@ -167,7 +168,7 @@ def _fidelity_scene(
                          "(not a case folder, --scene or --resolution)")  # fmt: skip
     if regime is None or size is None:
         raise SceneError("--fidelity needs --regime and --size")
-    choice = fidelity.choose(fidelity.results_for(regime), fidelity.parse_level(level))
+    choice = fidelity.choose_for(regime, fidelity.parse_level(level))
     err.print(choice.describe())
     return fidelity.fidelity_scene(regime, size, choice)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
@@ -204,13 +205,38 @@ def test_fidelity_runs_the_committed_studys_cheapest_settings(regime: str, tmp_p
     from cfdem_collapse.study.fidelity import choose, results_for
 
     choice = choose(results_for(Regime(regime)), 0.05)
-    case = tmp_path / "S"
-    status, output = invoke("run", "--regime", regime, "--size", "S", "--fidelity", "5pct", "--out", str(case),
-                            "--dry-run")  # fmt: skip
+    assert choice.error <= 0.05 and choice.cost_fraction < 1
+    status, output = invoke("run", "--regime", regime, "--size", "S", "--fidelity", "10pct", "--out",
+                            str(tmp_path / "S"), "--dry-run")  # fmt: skip
+    assert status == 0 and "in.liggghts_init" in output and not (tmp_path / "S").exists(), output
+
+
+@pytest.mark.parametrize("regime", ["free-fall", "inertial"])
+def test_fidelity_takes_the_resolution_the_committed_convergence_study_found(regime: str, tmp_path: Path) -> None:
+    """Where a committed convergence study extrapolates the runout, `--fidelity 5pct` runs the resolution from
+    which its convergence.csv finds every member within 5% of the extrapolated runout, at the study's E."""
+    from cfdem_collapse.scene import presets
+    from cfdem_collapse.scene.scaling import Regime, similar_youngs_modulus
+    from cfdem_collapse.study.fidelity import ladders
+    from cfdem_collapse.study.spec import load_spec
+
+    studies = [study for study in ladders(Regime(regime)) if _within(study, "within_5pct_from") is not None]
+    assert studies, f"no committed convergence study of {regime} extrapolates the runout"
+    study = studies[0]
+    resolution = _within(study, "within_5pct_from")
+    youngs = load_spec(study / "study.toml").fixed["particles.youngs_modulus"]
+    factor = youngs / similar_youngs_modulus(presets.E_REF, presets.D_REF, presets.preset(regime, "M", 10).d_p)
+    status, output = invoke("run", "--regime", regime, "--size", "S", "--fidelity", "5pct", "--out",
+                            str(tmp_path / "S"), "--dry-run")  # fmt: skip
     assert status == 0, output
-    assert f"member {choice.member} of" in output and f"accuracy_cost_{regime}/study.csv" in output
-    assert f"h_i/d_p = {choice.resolution}" in output and choice.error <= 0.05 and choice.cost_fraction < 1
-    assert "in.liggghts_init" in output and not case.exists()
+    assert f"h_i/d_p = {resolution}," in output and f"E x {factor:.3g}" in output
+    assert f"{study.name}/study.csv" in output and "from the extrapolated runout" in output
+
+
+def _within(study: Path, column: str) -> int | None:
+    table = pd.read_csv(study / "convergence.csv").set_index("quantity")
+    value = table.loc["runout", column]
+    return None if value != value else int(value)  # NaN: no resolution is within
 
 
 @pytest.mark.parametrize(

@@ -1,9 +1,14 @@
-"""`collapse run --regime R --size S --fidelity 5pct`: the cheapest settings an accuracy-cost study found.
+"""`collapse run --regime R --size S --fidelity 5pct`: the cheapest settings the committed studies found.
 
-A committed study (studies/results/accuracy_cost_<regime>/: its study.toml and study.csv, shipped in the
-wheel) gives each member's error against its reference (J19's setting where affordable: not in the viscous
-regime, whose study says why) and its CPU time (study/accuracy.py). The cheapest member within the tolerance
-is chosen, and its varied settings are carried to the requested size: they are
+Where a committed convergence study of the regime (a study that `continues` an accuracy-cost one, with its
+convergence.csv: studies/results/convergence_*) extrapolates the runout to h_i / d_p -> inf
+(study/convergence.py), the choice is its coarsest member from which on every finer member is within the
+tolerance of the extrapolated runout: "within 5%" is then within 5% of the converged answer, at that study's
+Young's modulus. Otherwise a committed accuracy-cost study (studies/results/accuracy_cost_<regime>/: its
+study.toml and study.csv, shipped in the wheel) gives each member's error against its reference (J19's setting
+where affordable: not in the viscous regime, whose study says why) and its CPU time (study/accuracy.py), and
+the cheapest member within the tolerance is chosen. Either member's varied settings are carried to the
+requested size: they are
 dimensionless (h_i / d_p, cells in d_p, DEM steps per CFD step, domain in d_p), except the Young's modulus,
 which is carried as its ratio to the preset's (the presets keep E / (rho_p g d_p) of J19 across sizes,
 scaling.similar_youngs_modulus), so the setting keeps its meaning for L, M and S alike (J19 section 2.3).
@@ -24,11 +29,23 @@ from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Scene
 from cfdem_collapse.scene.presets import Size
 from cfdem_collapse.scene.scaling import Regime, similar_youngs_modulus
+from cfdem_collapse.study import convergence
 from cfdem_collapse.study.accuracy import cheapest_within
-from cfdem_collapse.study.members import apply_overrides, expand
+from cfdem_collapse.study.folder import SPEC
+from cfdem_collapse.study.members import apply_overrides, build_member, expand
 from cfdem_collapse.study.spec import PRESET_AXES, load_spec, studies_dir
 
-__all__ = ["E_FIELD", "Fidelity", "choose", "fidelity_scene", "parse_level", "results_for"]
+__all__ = [
+    "E_FIELD",
+    "Fidelity",
+    "choose",
+    "choose_converged",
+    "choose_for",
+    "fidelity_scene",
+    "ladders",
+    "parse_level",
+    "results_for",
+]
 
 _LEVEL = re.compile(r"^(\d+(?:\.\d+)?)pct$")
 E_FIELD = "particles.youngs_modulus"
@@ -59,11 +76,18 @@ class Fidelity:
     resolution: int
     youngs_factor: float  # the member's E over its preset's
     fields: dict[str, Any]  # other varied scene fields (dimensionless)
+    #: chosen against the extrapolated runout of a convergence study (`reference` then says which), not a member
+    converged: bool = False
 
     def describe(self) -> str:
         settings = [f"h_i/d_p = {self.resolution}", f"E x {self.youngs_factor:.3g}"]
         settings += [f"{k} = {v}" for k, v in self.fields.items()]
         source = f"--fidelity: {', '.join(settings)} from member {self.member} of {self.study / 'study.csv'}"
+        if self.converged:
+            return (
+                f"{source} ({self.error:.1%} from {self.reference}, every finer member as close; CPU time "
+                f"{self.cost_fraction:.1%} of the study's finest member's)"
+            )
         if self.member == self.reference:
             return f"{source} (the study's reference: none of its cheaper members is within the tolerance)"
         return (
@@ -94,6 +118,62 @@ def choose(study: Path, tolerance: float) -> Fidelity:
         youngs_factor=member.scene.particles.youngs_modulus / preset_e,
         fields=fields,
     )
+
+
+def ladders(regime: Regime) -> list[Path]:
+    """The committed convergence studies of `regime`: folders of studies/results whose spec continues another
+    study, on a preset of this regime, with a convergence.csv."""
+    found = []
+    for folder in sorted((studies_dir() / "results").iterdir()):
+        if (folder / SPEC).is_file() and (folder / "convergence.csv").is_file():
+            spec = load_spec(folder / SPEC)
+            if spec.continues is not None and spec.base.regime == regime.value:
+                found.append(folder)
+    return found
+
+
+def choose_converged(study: Path, tolerance: float) -> Fidelity | None:
+    """The coarsest member of the convergence study `study` from which on every finer one is within `tolerance`
+    of the extrapolated runout (its own members and those it continues, `convergence.continued_members`); None
+    where the runout is not extrapolated or no member is that close."""
+    spec = load_spec(study / SPEC)
+    members = pd.read_csv(study / "study.csv").assign(source=spec.name)
+    continued = convergence.continued_members(spec)
+    if not continued.empty:
+        members = pd.concat([members, continued.reindex(columns=members.columns)], ignore_index=True)
+    found = convergence.groups(members)
+    if len(found) != 1:
+        return None  # a convergence study holds everything but the resolution: one group
+    group = found[0][1].sort_values("resolution")
+    fit = convergence.extrapolate("runout", group["resolution"].tolist(), group["runout"].tolist())
+    resolution = convergence.resolution_within(fit, tolerance)
+    if fit.limit is None or resolution is None:
+        return None
+    row = group[group["resolution"] == resolution].iloc[0]
+    scene = build_member(spec, {"resolution": int(resolution)}).scene
+    assert scene is not None
+    preset_e = similar_youngs_modulus(presets.E_REF, presets.D_REF, scene.d_p)  # as presets.preset does
+    return Fidelity(
+        study=study,
+        member=str(row["id"]),
+        reference=f"the extrapolated runout {fit.limit:.4g} +- {fit.uncertainty:.2g}",
+        error=abs(float(row["runout"]) - fit.limit) / abs(fit.limit),
+        cost_fraction=float(row["cpu_time"]) / float(group["cpu_time"].iloc[-1]),
+        resolution=int(resolution),
+        youngs_factor=scene.particles.youngs_modulus / preset_e,
+        fields={},
+        converged=True,
+    )
+
+
+def choose_for(regime: Regime, tolerance: float) -> Fidelity:
+    """--fidelity's choice: from the first of the regime's convergence studies (`ladders`) that extrapolates the
+    runout and has a member within `tolerance` of it, else from its accuracy-cost study (`choose`)."""
+    for study in ladders(regime):
+        choice = choose_converged(study, tolerance)
+        if choice is not None:
+            return choice
+    return choose(results_for(regime), tolerance)
 
 
 def fidelity_scene(regime: Regime, size: Size, choice: Fidelity) -> Scene:

@@ -478,7 +478,8 @@ class PisoSolver:
         for j in range(self.controls.n_correctors):
             for c in range(3):
                 kernels.off_diagonal_solve(self._stencils[c], self._b[c], self._u[c], self._hbya[c])
-                kernels.outlet_zero_gradient(c, self._hbya[c], g)
+                if not self.singular:  # an outlet somewhere (a compiled call costs ~10 us even with none)
+                    kernels.outlet_zero_gradient(c, self._hbya[c], g)
                 np.multiply(self._eps[c], self._hbya[c], out=self._q[c])
             kernels.pressure_rhs(tuple(self._q), ddt_eps, w, g, self._rhs_p)
             if self.singular:  # a closed box: remove the part no velocity field can satisfy
