@@ -155,8 +155,9 @@ def resolution_within(fit: Extrapolation, tolerance: float) -> float | None:
 
 
 def table(members: pd.DataFrame, resolution: str = "resolution") -> pd.DataFrame:
-    """One row per quantity: its extrapolation, order, check, uncertainty, reason, and the resolutions
-    from which the members are within 5% and 10% of it (members: finished rows of study.csv)."""
+    """One row per quantity: its extrapolation, order, check, uncertainty, reason, each member's distance to it
+    (``errors``, a fraction of it) and the resolutions from which the members are within 5% and 10% of it
+    (members: finished rows of study.csv)."""
     rows = []
     for quantity in QUANTITIES:
         data = members[[resolution, quantity]].dropna()
@@ -166,6 +167,10 @@ def table(members: pd.DataFrame, resolution: str = "resolution") -> pd.DataFrame
                 "quantity": quantity,
                 "resolutions": " ".join(f"{r:g}" for r in fit.resolutions),
                 "values": " ".join(f"{v:.4g}" for v in fit.values),
+                #: each member's distance to the extrapolated value, as a fraction of it (in the order of values)
+                "errors": ""
+                if fit.limit is None
+                else " ".join(f"{abs(v - fit.limit) / abs(fit.limit):.3f}" for v in fit.values),
                 "limit": fit.limit,
                 "uncertainty": fit.uncertainty,
                 "order": fit.order,

@@ -64,6 +64,10 @@ def test_the_committed_dry_study_is_not_converged_at_j19s_setting(tmp_path: Path
     runout = table[table["quantity"] == "runout"].set_index("particles.youngs_modulus")
     assert runout.loc[2.5e8, "limit"] != runout.loc[2.5e8, "limit"]  # NaN: no limit
     assert runout.loc[2.5e7, "limit"] != runout.loc[2.5e7, "limit"]
+    soft = runout.loc[2.5e6]  # the one group with a limit: each member's distance to it
+    values = np.array(soft["values"].split(), dtype=float)
+    expected = np.abs(values - soft["limit"]) / soft["limit"]
+    assert np.allclose(np.array(soft["errors"].split(), dtype=float), expected, atol=6e-4)
     assert (tmp_path / "figures/convergence.png").stat().st_size > 10_000
 
 
