@@ -214,6 +214,13 @@ def rebuild(H):
     H.coarsest_inverse[:, :] = np.linalg.inv(_dense(_level(H, nlev - 1)))
 
 
+@numba.njit(cache=True, inline="always")
+def _gauss_seidel_at(S, inverse_diag, b, x, P, km, kp, row):
+    """The Gauss-Seidel update of cell P = (i0, i1, k) from the row's axis-0/1 sums and its neighbours km, kp."""
+    i0, i1, k = P
+    x[i0, i1, k] = (b[i0, i1, k] - _along_row_at(S, x, i0, i1, k, km, kp, row[k])) * inverse_diag[i0, i1, k]
+
+
 @numba.njit(cache=True)
 def _gauss_seidel(S, inverse_diag, b, x, forward, row):
     """One lexicographic Gauss-Seidel sweep on S x = b (forward, or backward: its adjoint).
@@ -231,11 +238,17 @@ def _gauss_seidel(S, inverse_diag, b, x, forward, row):
         for t1 in range(n1):
             i1 = t1 if forward else n1 - 1 - t1
             _across_rows(S, x, i0, i1, row)
-            for step in range(n2):
-                k = step if forward else last - step
-                km = k - 1 if 0 < k else t[2, 0, k]
-                kp = k + 1 if k < last else t[2, 1, k]
-                x[i0, i1, k] = (b[i0, i1, k] - _along_row_at(S, x, i0, i1, k, km, kp, row[k])) * inverse_diag[i0, i1, k]
+            first = 0 if forward else last  # the row's first cell in the sweep's order, then the inside, then its last
+            _gauss_seidel_at(S, inverse_diag, b, x, (i0, i1, first), t[2, 0, first], t[2, 1, first], row)
+            if forward:
+                for k in range(1, last):
+                    _gauss_seidel_at(S, inverse_diag, b, x, (i0, i1, k), k - 1, k + 1, row)
+            else:
+                for k in range(last - 1, 0, -1):
+                    _gauss_seidel_at(S, inverse_diag, b, x, (i0, i1, k), k - 1, k + 1, row)
+            if last > 0:
+                end = last - first
+                _gauss_seidel_at(S, inverse_diag, b, x, (i0, i1, end), t[2, 0, end], t[2, 1, end], row)
 
 
 @numba.njit(cache=True)
