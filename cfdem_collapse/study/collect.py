@@ -19,9 +19,9 @@ from cfdem_collapse.files import replacing
 from cfdem_collapse.output.packing_log import packed_column
 from cfdem_collapse.scene.physics import select_physics
 from cfdem_collapse.study.accuracy import with_accuracy
-from cfdem_collapse.study.folder import SERIES, MemberState, State, member_dir, read_manifest
+from cfdem_collapse.study.folder import PROFILES, SERIES, MemberState, State, member_dir, read_manifest
 from cfdem_collapse.study.members import Member
-from cfdem_collapse.study.metrics import difference_to_reference, member_metrics
+from cfdem_collapse.study.metrics import deposit_fronts, difference_to_reference, member_metrics
 
 __all__ = ["ID_COLUMNS", "read_series", "study_table", "write_table"]
 
@@ -72,6 +72,9 @@ def study_table(study: Path, states: list[MemberState], reference: str | None) -
             series = read_series(study, member)
             row["grains"] = int(series["n_p"].iloc[0])
             row.update(member_metrics(series, member.scene))
+            profiles = member_dir(study, member.id) / PROFILES
+            if profiles.is_file():
+                row.update(deposit_fronts(pd.read_csv(profiles), member.scene))
             if ref is not None and ref_series is not None and ref.scene is not None:
                 row["reference"] = ref.id
                 row.update(difference_to_reference(series, member.scene, ref_series, ref.scene))

@@ -52,8 +52,9 @@ __all__ = [
     "table",
 ]
 
-#: The study.csv columns extrapolated (final runout (x_f - l_i) / l_i, t_95 and arrest in the regime time).
-QUANTITIES = ("runout", "t_95", "t_arrest")
+#: The study.csv columns extrapolated: the final runout (x_f - l_i) / l_i, the deposit's fronts at 0.1 and 0.2 h_i
+#: deep (metrics.deposit_fronts), t_95 and arrest in the regime time.
+QUANTITIES = ("runout", "runout_h10", "runout_h20", "t_95", "t_arrest")
 #: Fields in which a continued study's member may differ from this study's and still be its run: the number of
 #: ranks decomposes the same physics (the runs differ as two packings' chaos does, not in their settings).
 CONTINUED_BUT = ("numerics.n_procs",)
@@ -159,7 +160,7 @@ def table(members: pd.DataFrame, resolution: str = "resolution") -> pd.DataFrame
     (``errors``, a fraction of it) and the resolutions from which the members are within 5% and 10% of it
     (members: finished rows of study.csv)."""
     rows = []
-    for quantity in QUANTITIES:
+    for quantity in (q for q in QUANTITIES if q in members):  # the deposit fronts need the members' profiles
         data = members[[resolution, quantity]].dropna()
         fit = extrapolate(quantity, data[resolution].tolist(), data[quantity].tolist())
         rows.append(
@@ -260,6 +261,10 @@ def continued_members(spec: StudySpec) -> pd.DataFrame:
     return rows[rows["id"].isin(continued)].assign(source=spec.continues)
 
 
+def _sources(group: pd.DataFrame) -> str:
+    return " ".join(sorted(set(group["source"])))
+
+
 def analyze(study: Path, members: pd.DataFrame) -> list[Path]:
     """convergence.csv and figures/convergence.png, when the study (with the members it continues) varies the
     resolution; nothing otherwise."""
@@ -271,10 +276,10 @@ def analyze(study: Path, members: pd.DataFrame) -> list[Path]:
     found = groups(own)
     if not found:
         return []
-    rows = [
-        pd.DataFrame([key] * len(QUANTITIES)).join(table(group)).assign(sources=" ".join(sorted(set(group.source))))
-        for key, group in found
-    ]
+    rows = []
+    for key, group in found:
+        quantities = table(group)
+        rows.append(pd.DataFrame([key] * len(quantities)).join(quantities).assign(sources=_sources(group)))
     with replacing(study / "convergence.csv") as temporary:
         pd.concat(rows, ignore_index=True).to_csv(temporary, index=False)
     (study / "figures").mkdir(exist_ok=True)

@@ -1,6 +1,6 @@
 """`collapse run --regime R --size S --fidelity 5pct`: the cheapest settings the committed studies found.
 
-Where a committed convergence study of the regime (a study that `continues` an accuracy-cost one, with its
+Where a committed convergence study of the regime (a study that varies the resolution alone, with its
 convergence.csv: studies/results/convergence_*) extrapolates the runout to h_i / d_p -> inf
 (study/convergence.py), the choice is its coarsest member from which on every finer member is within the
 tolerance of the extrapolated runout: "within 5%" is then within 5% of the converged answer, at that study's
@@ -121,13 +121,13 @@ def choose(study: Path, tolerance: float) -> Fidelity:
 
 
 def ladders(regime: Regime) -> list[Path]:
-    """The committed convergence studies of `regime`: folders of studies/results whose spec continues another
-    study, on a preset of this regime, with a convergence.csv."""
+    """The committed convergence studies of `regime`: folders of studies/results with a convergence.csv whose
+    spec varies the resolution alone, on a preset of this regime."""
     found = []
     for folder in sorted((studies_dir() / "results").iterdir()):
         if (folder / SPEC).is_file() and (folder / "convergence.csv").is_file():
             spec = load_spec(folder / SPEC)
-            if spec.continues is not None and spec.base.regime == regime.value:
+            if spec.varied == ["resolution"] and spec.base.regime == regime.value:
                 found.append(folder)
     return found
 

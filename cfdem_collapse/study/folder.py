@@ -43,6 +43,7 @@ from cfdem_collapse.study.spec import ENGINE_AXIS, StudySpec
 __all__ = [
     "INDEX",
     "MemberState",
+    "PROFILES",
     "SERIES",
     "SPEC",
     "State",
@@ -69,6 +70,7 @@ __all__ = [
 SPEC = "study.toml"
 INDEX = "members.json"
 SERIES = Path("post/series.csv")
+PROFILES = Path("post/profiles.csv")
 _PROGRESS = re.compile(r"^(\w+): t = ([-+0-9.eE]+) / ([-+0-9.eE]+) s \((\d+)%")
 
 

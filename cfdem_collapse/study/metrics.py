@@ -1,8 +1,13 @@
-"""Per-member metrics from post/series.csv, in J19's dimensionless form (Figs. 7-8).
+"""Per-member metrics from post/series.csv and post/profiles.csv, in J19's dimensionless form (Figs. 7-8).
 
 All times are in units of the member's regime time scale t_regime (t_F, t_I or
 t_V, J19 eqs. 10-12); lengths as J19 Fig. 7: runout (x_f - l_i)/l_i and top
 (y_t - h_i)/h_i; energies over E_0 (eq. 26).
+
+J19's front x_f is the furthest grain of the deposit still in touch with it (analysis/series.py): the tip of a
+layer one grain thick, a length fixed in grains. Beside it, `deposit_fronts` gives where the final deposit
+is still DEPOSIT_DEPTHS x h_i thick, lengths fixed in the column's size: a resolution study tells the two
+apart (a tail of one grain whose length grows with h_i / d_p moves the first and not the others).
 """
 
 from __future__ import annotations
@@ -16,10 +21,12 @@ from cfdem_collapse.analysis.series import normalized
 from cfdem_collapse.scene.definition import Scene
 
 __all__ = [
+    "DEPOSIT_DEPTHS",
     "ARREST_ENERGY_FRACTION",
     "ARREST_RUNOUT_TOLERANCE",
     "TRAVEL_FRACTION",
     "arrest_time",
+    "deposit_fronts",
     "difference_to_reference",
     "member_metrics",
     "travel_time",
@@ -37,6 +44,25 @@ ARREST_ENERGY_FRACTION = 0.05
 #: A companion of the arrest time that one late grain cannot move: the time at which the front has covered this
 #: fraction of its final travel (x_f - l_i) (the issue's first IM measurements used it: 95% of the runout).
 TRAVEL_FRACTION = 0.95
+
+
+#: Depths of the final deposit, as fractions of h_i, whose furthest position `deposit_fronts` reports (the
+#: columns runout_h10 and runout_h20 of study.csv): 0.1 h_i is one grain at h_i = 10 d_p, 0.2 h_i two.
+DEPOSIT_DEPTHS = (0.1, 0.2)
+
+
+def deposit_fronts(profiles: pd.DataFrame, scene: Scene) -> dict[str, float]:
+    """(x_d - l_i) / l_i for each depth of DEPOSIT_DEPTHS: x_d is the far edge of the furthest profile column of
+    the last frame (post/profiles.csv: t, x = the column's near edge, h, in m) at least that deep."""
+    last = profiles[profiles["t"] == profiles["t"].max()]
+    width = float(np.diff(np.unique(last["x"]))[0]) if len(last) > 1 else 0.0
+    l_i, h_i = scene.l_i, scene.h_i
+    out = {}
+    for depth in DEPOSIT_DEPTHS:
+        deep = last.loc[last["h"] >= depth * h_i - 1e-12, "x"]
+        far = float(deep.max()) + width if len(deep) else math.nan
+        out[f"runout_h{round(100 * depth)}"] = (far - l_i) / l_i
+    return out
 
 
 def arrest_time(t: np.ndarray, runout: np.ndarray, energy: np.ndarray) -> float:

@@ -132,6 +132,9 @@ def test_metrics_are_physical(local_study: LocalStudy) -> None:
     assert (table.loc[VALID[1:], "max_diff_runout"] > 0).all()  # other seeds pack differently
     assert (table["wall_packing"] > 0).all() and (table["wall_release"] > 0).all()
     assert ((table["phi"] > 0.45) & (table["phi"] < 0.64)).all()  # packed, below random close packing
+    # the deposit is thinner further out: 0.2 h_i deep ends before 0.1 h_i deep, which ends before the tip
+    assert (table["runout_h20"] <= table["runout_h10"]).all() and (table["runout_h10"] <= table["runout"] + 0.05).all()
+    assert (table["runout_h20"] > 0).all()  # a column that spread: even its deep part lies beyond l_i
     parquet = pd.read_parquet(study / "study.parquet").set_index("id")
     pd.testing.assert_series_equal(parquet.loc[VALID, "runout"], table["runout"], check_names=False)
 
