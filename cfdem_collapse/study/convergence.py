@@ -41,6 +41,7 @@ from cfdem_collapse.study.spec import StudySpec, load_spec, studies_dir
 
 __all__ = [
     "CONTINUED_BUT",
+    "LENGTHS",
     "QUANTITIES",
     "Extrapolation",
     "analyze",
@@ -205,11 +206,16 @@ def groups(members: pd.DataFrame, resolution: str = "resolution") -> list[tuple[
 
 
 def _label(key: dict[str, object]) -> str:
-    return ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}" for k, v in key.items()) or "runout"
+    return ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}" for k, v in key.items())
+
+
+#: The lengths drawn against 1 / r (J19's front and the deposit's fronts at 0.1 and 0.2 h_i deep), and their labels.
+LENGTHS = {"runout": "front (J19)", "runout_h10": "0.1 $h_i$ deep", "runout_h20": "0.2 $h_i$ deep"}
 
 
 def draw(found: list[tuple[dict[str, object], pd.DataFrame]], path: Path, resolution: str = "resolution") -> Path:
-    """Runout against 1 / r per group, the fit q_inf + c r^-p where it converges, q_inf +- its uncertainty."""
+    """Each length of `LENGTHS` the members have against 1 / r per group, the fit q_inf + c r^-p where it
+    converges, q_inf +- its uncertainty at 1 / r = 0."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -217,17 +223,22 @@ def draw(found: list[tuple[dict[str, object], pd.DataFrame]], path: Path, resolu
 
     fig, ax = plt.subplots(figsize=(5.5, 4), constrained_layout=True)
     for key, group in found:
-        data = group[[resolution, "runout"]].dropna().sort_values(resolution)
-        fit = extrapolate("runout", data[resolution].tolist(), data["runout"].tolist())
-        (line,) = ax.plot(1.0 / data[resolution], data["runout"], "o-", label=_label(key))
-        if fit.limit is not None and fit.order is not None:
-            r = np.geomspace(min(fit.resolutions), 1e4, 200)
-            c = (fit.values[-1] - fit.limit) * fit.resolutions[-1] ** fit.order
-            ax.plot(1.0 / r, fit.limit + c * r ** (-fit.order), ":", color=line.get_color())
-            limit = f"limit {fit.limit:.3g} +- {fit.uncertainty:.2g} (order {fit.order:.2g})"
-            ax.errorbar([0.0], [fit.limit], yerr=[fit.uncertainty or 0.0], fmt="s", color=line.get_color(), label=limit)
+        for quantity, name in LENGTHS.items():
+            if quantity not in group or group[quantity].isna().all():
+                continue
+            data = group[[resolution, quantity]].dropna().sort_values(resolution)
+            fit = extrapolate(quantity, data[resolution].tolist(), data[quantity].tolist())
+            label = f"{name}, {_label(key)}" if key else name
+            (line,) = ax.plot(1.0 / data[resolution], data[quantity], "o-", label=label)
+            if fit.limit is not None and fit.order is not None:
+                r = np.geomspace(min(fit.resolutions), 1e4, 200)
+                c = (fit.values[-1] - fit.limit) * fit.resolutions[-1] ** fit.order
+                ax.plot(1.0 / r, fit.limit + c * r ** (-fit.order), ":", color=line.get_color())
+                limit = f"limit {fit.limit:.3g} +- {fit.uncertainty:.2g} (order {fit.order:.2g})"
+                ax.errorbar([0.0], [fit.limit], yerr=[fit.uncertainty or 0.0], fmt="s", color=line.get_color(),
+                            label=limit)  # fmt: skip
     ax.set_xlabel("$d_p / h_i$")
-    ax.set_ylabel("final runout $(x_f - l_i) / l_i$")
+    ax.set_ylabel("final runout $(x - l_i) / l_i$")
     ax.set_xlim(left=0.0)
     ax.legend(frameon=False, fontsize=7)
     save_figure(fig, path)
