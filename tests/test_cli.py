@@ -213,30 +213,37 @@ def test_fidelity_runs_the_committed_studys_cheapest_settings(regime: str, tmp_p
 
 @pytest.mark.parametrize("regime", ["free-fall", "inertial"])
 def test_fidelity_takes_the_resolution_the_committed_convergence_study_found(regime: str, tmp_path: Path) -> None:
-    """Where a committed convergence study extrapolates the runout, `--fidelity 5pct` runs the resolution from
-    which its convergence.csv finds every member within 5% of the extrapolated runout, at the study's E."""
+    """Where a committed convergence study extrapolates, `--fidelity 5pct` runs the resolution from which its
+    convergence.csv finds every member within 5% of the extrapolated value of each quantity that has one."""
     from cfdem_collapse.scene import presets
     from cfdem_collapse.scene.scaling import Regime, similar_youngs_modulus
-    from cfdem_collapse.study.fidelity import ladders
+    from cfdem_collapse.study.fidelity import CONVERGED_QUANTITIES, ladders
     from cfdem_collapse.study.spec import load_spec
 
-    studies = [study for study in ladders(Regime(regime)) if _within(study, "within_5pct_from") is not None]
-    assert studies, f"no committed convergence study of {regime} extrapolates the runout"
+    studies = [study for study in ladders(Regime(regime)) if _needed(study) is not None]
+    assert studies, f"no committed convergence study of {regime} extrapolates"
     study = studies[0]
-    resolution = _within(study, "within_5pct_from")
     youngs = load_spec(study / "study.toml").fixed["particles.youngs_modulus"]
     factor = youngs / similar_youngs_modulus(presets.E_REF, presets.D_REF, presets.preset(regime, "M", 10).d_p)
     status, output = invoke("run", "--regime", regime, "--size", "S", "--fidelity", "5pct", "--out",
                             str(tmp_path / "S"), "--dry-run")  # fmt: skip
     assert status == 0, output
-    assert f"h_i/d_p = {resolution}," in output and f"E x {factor:.3g}" in output
-    assert f"{study.name}/study.csv" in output and "from the extrapolated runout" in output
-
-
-def _within(study: Path, column: str) -> int | None:
+    assert f"h_i/d_p = {_needed(study)}," in output and f"E x {factor:.3g}" in output
+    assert f"{study.name}/study.csv" in output and "from the extrapolated" in output
     table = pd.read_csv(study / "convergence.csv").set_index("quantity")
-    value = table.loc["runout", column]
-    return None if value != value else int(value)  # NaN: no resolution is within
+    for quantity in CONVERGED_QUANTITIES:  # each quantity without a limit is named
+        if quantity in table.index and table.loc[quantity, "limit"] != table.loc[quantity, "limit"]:
+            assert quantity in output
+
+
+def _needed(study: Path) -> int | None:
+    """The largest within_5pct_from of the quantities convergence.csv extrapolates (None: none does)."""
+    from cfdem_collapse.study.fidelity import CONVERGED_QUANTITIES
+
+    table = pd.read_csv(study / "convergence.csv").set_index("quantity")
+    rows = table.loc[[q for q in CONVERGED_QUANTITIES if q in table.index]]
+    rows = rows[rows["limit"].notna()]
+    return None if rows.empty or rows["within_5pct_from"].isna().any() else int(rows["within_5pct_from"].max())
 
 
 @pytest.mark.parametrize(

@@ -7,9 +7,11 @@ For members that differ only in their resolution r = h_i / d_p, each quantity q 
 by least squares over every member (scipy.optimize.curve_fit; the generalised Richardson extrapolation
 of Roache 1998 for unequal refinement ratios, which three members determine exactly). A sequence is in
 its asymptotic range only if its finest three members r1 < r2 < r3 give a ratio (q3 - q2) / (q2 - q1) that
-some order p > 0 gives, i.e. between 0 and ln(r3 / r2) / ln(r2 / r1); otherwise no q_inf is given and the
-reason says why. The fit is checked on the members themselves: fitted without the finest, it predicts the
-finest (`check`, the prediction minus the value), and q_inf's uncertainty is the larger of the fit's standard
+some order p > 0 gives, i.e. between 0 and ln(r3 / r2) / ln(r2 / r1); a negative ratio (the finest steps
+change sign) is oscillatory convergence (Roache 1998, ch. 5), for which q_inf is the mean of the finest three
+and its uncertainty their largest distance to it; otherwise no q_inf is given and the reason says why. The
+fit is checked on the members themselves: fitted without the finest, it predicts the finest (`check`, the
+prediction minus the value), and q_inf's uncertainty is the larger of the fit's standard
 error and the change of q_inf when the finest member is left out. Where there is a q_inf,
 `resolution_within` gives the coarsest member from which on all are within a tolerance of it.
 
@@ -121,6 +123,19 @@ def extrapolate(quantity: str, resolutions: list[float], values: list[float]) ->
     if len(np.unique(r)) < 3:
         return no_limit("fewer than three resolutions")
     ratio, bound = _richardson_ratio(r[-3:], q[-3:])
+    if ratio < 0.0:  # oscillating: Roache's oscillatory convergence, the band of the finest three
+        finest = q[-3:]
+        limit = float(finest.mean())
+        return Extrapolation(
+            quantity,
+            rs,
+            qs,
+            limit=limit,
+            uncertainty=float(np.abs(finest - limit).max()),
+            order=None,
+            check=None,
+            reason=f"oscillating: the finest three within +-{np.ptp(finest) / 2 / abs(limit):.1%} of their mean",
+        )
     if not 0.0 < ratio < bound:
         return no_limit(
             f"not in the asymptotic range: the finest three give (q3 - q2) / (q2 - q1) = {ratio:.3g}, "
@@ -230,13 +245,16 @@ def draw(found: list[tuple[dict[str, object], pd.DataFrame]], path: Path, resolu
             fit = extrapolate(quantity, data[resolution].tolist(), data[quantity].tolist())
             label = f"{name}, {_label(key)}" if key else name
             (line,) = ax.plot(1.0 / data[resolution], data[quantity], "o-", label=label)
-            if fit.limit is not None and fit.order is not None:
+            if fit.limit is None:
+                continue
+            how = "oscillating"
+            if fit.order is not None:
                 r = np.geomspace(min(fit.resolutions), 1e4, 200)
                 c = (fit.values[-1] - fit.limit) * fit.resolutions[-1] ** fit.order
                 ax.plot(1.0 / r, fit.limit + c * r ** (-fit.order), ":", color=line.get_color())
-                limit = f"limit {fit.limit:.3g} +- {fit.uncertainty:.2g} (order {fit.order:.2g})"
-                ax.errorbar([0.0], [fit.limit], yerr=[fit.uncertainty or 0.0], fmt="s", color=line.get_color(),
-                            label=limit)  # fmt: skip
+                how = f"order {fit.order:.2g}"
+            limit = f"limit {fit.limit:.3g} +- {fit.uncertainty:.2g} ({how})"
+            ax.errorbar([0.0], [fit.limit], yerr=[fit.uncertainty or 0.0], fmt="s", color=line.get_color(), label=limit)
     ax.set_xlabel("$d_p / h_i$")
     ax.set_ylabel("final runout $(x - l_i) / l_i$")
     ax.set_xlim(left=0.0)

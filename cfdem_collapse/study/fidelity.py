@@ -3,8 +3,10 @@
 Where a committed convergence study of the regime (a study that varies the resolution alone, with its
 convergence.csv: studies/results/convergence_*) extrapolates the runout to h_i / d_p -> inf
 (study/convergence.py), the choice is its coarsest member from which on every finer member is within the
-tolerance of the extrapolated runout: "within 5%" is then within 5% of the converged answer, at that study's
-Young's modulus. Otherwise a committed accuracy-cost study (studies/results/accuracy_cost_<regime>/: its
+tolerance of the extrapolated value of each of CONVERGED_QUANTITIES that converges (J19's front, the deposit
+0.2 h_i deep, t_95, arrest): "within 5%" is then within 5% of the converged answers, at that study's Young's
+modulus; a quantity with no limit (the dry front, which grows with h_i / d_p) is named, not waited for.
+Otherwise a committed accuracy-cost study (studies/results/accuracy_cost_<regime>/: its
 study.toml and study.csv, shipped in the wheel) gives each member's error against its reference (J19's setting
 where affordable: not in the viscous regime, whose study says why) and its CPU time (study/accuracy.py), and
 the cheapest member within the tolerance is chosen. Either member's varied settings are carried to the
@@ -36,6 +38,7 @@ from cfdem_collapse.study.members import apply_overrides, build_member, expand
 from cfdem_collapse.study.spec import PRESET_AXES, load_spec, studies_dir
 
 __all__ = [
+    "CONVERGED_QUANTITIES",
     "E_FIELD",
     "Fidelity",
     "choose",
@@ -85,8 +88,8 @@ class Fidelity:
         source = f"--fidelity: {', '.join(settings)} from member {self.member} of {self.study / 'study.csv'}"
         if self.converged:
             return (
-                f"{source} ({self.error:.1%} from {self.reference}, every finer member as close; CPU time "
-                f"{self.cost_fraction:.1%} of the study's finest member's)"
+                f"{source} (at most {self.error:.1%} from {self.reference}; every finer member within the "
+                f"tolerance; CPU time {self.cost_fraction:.1%} of the study's finest member's)"
             )
         if self.member == self.reference:
             return f"{source} (the study's reference: none of its cheaper members is within the tolerance)"
@@ -132,10 +135,15 @@ def ladders(regime: Regime) -> list[Path]:
     return found
 
 
+#: What a converged setting must get within the tolerance of its extrapolated value, where it has one: J19's
+#: front, the deposit 0.2 h_i deep (metrics.deposit_fronts), t_95 and the arrest time.
+CONVERGED_QUANTITIES = ("runout", "runout_h20", "t_95", "t_arrest")
+
+
 def choose_converged(study: Path, tolerance: float) -> Fidelity | None:
     """The coarsest member of the convergence study `study` from which on every finer one is within `tolerance`
-    of the extrapolated runout (its own members and those it continues, `convergence.continued_members`); None
-    where the runout is not extrapolated or no member is that close."""
+    of the extrapolated value of each of CONVERGED_QUANTITIES that has one (its own members and those it
+    continues, `convergence.continued_members`); None where none has one, or no member is that close."""
     spec = load_spec(study / SPEC)
     members = pd.read_csv(study / "study.csv").assign(source=spec.name)
     continued = convergence.continued_members(spec)
@@ -145,19 +153,29 @@ def choose_converged(study: Path, tolerance: float) -> Fidelity | None:
     if len(found) != 1:
         return None  # a convergence study holds everything but the resolution: one group
     group = found[0][1].sort_values("resolution")
-    fit = convergence.extrapolate("runout", group["resolution"].tolist(), group["runout"].tolist())
-    resolution = convergence.resolution_within(fit, tolerance)
-    if fit.limit is None or resolution is None:
+    fits, needs = {}, []
+    for quantity in (q for q in CONVERGED_QUANTITIES if q in group and group[q].notna().sum() >= 3):
+        data = group[["resolution", quantity]].dropna()
+        fit = convergence.extrapolate(quantity, data["resolution"].tolist(), data[quantity].tolist())
+        if fit.limit is not None:
+            fits[quantity] = fit
+            needs.append(convergence.resolution_within(fit, tolerance))
+    if not fits or any(need is None for need in needs):
         return None
+    resolution = max(need for need in needs if need is not None)
     row = group[group["resolution"] == resolution].iloc[0]
     scene = build_member(spec, {"resolution": int(resolution)}).scene
     assert scene is not None
     preset_e = similar_youngs_modulus(presets.E_REF, presets.D_REF, scene.d_p)  # as presets.preset does
+    limits = {q: float(fit.limit) for q, fit in fits.items() if fit.limit is not None}
+    errors = {q: abs(float(row[q]) - limit) / abs(limit) for q, limit in limits.items()}
+    against = ", ".join(f"{q} {fit.limit:.4g} +- {fit.uncertainty:.2g}" for q, fit in fits.items())
+    missing = [q for q in CONVERGED_QUANTITIES if q not in fits]
     return Fidelity(
         study=study,
         member=str(row["id"]),
-        reference=f"the extrapolated runout {fit.limit:.4g} +- {fit.uncertainty:.2g}",
-        error=abs(float(row["runout"]) - fit.limit) / abs(fit.limit),
+        reference=f"the extrapolated {against}" + (f"; no limit of {', '.join(missing)}" if missing else ""),
+        error=max(errors.values()),
         cost_fraction=float(row["cpu_time"]) / float(group["cpu_time"].iloc[-1]),
         resolution=int(resolution),
         youngs_factor=scene.particles.youngs_modulus / preset_e,

@@ -51,6 +51,13 @@ def test_a_sequence_that_grows_faster_with_resolution_has_no_limit() -> None:
     assert not extrapolate("runout", RESOLUTIONS[:2], [1.0, 1.1]).converging
 
 
+def test_an_oscillating_sequence_converges_to_the_band_of_its_finest_three() -> None:
+    fit = extrapolate("runout_h20", RESOLUTIONS[1:], [0.929, 0.975, 1.0, 1.025, 1.01])  # the steps change sign
+    assert fit.converging and fit.order is None and "oscillating" in fit.reason
+    assert fit.limit == pytest.approx((1.0 + 1.025 + 1.01) / 3) and fit.uncertainty == pytest.approx(1.025 - fit.limit)
+    assert resolution_within(fit, 0.05) == 20.0  # 0.975 is 3.6% below the limit, 0.929 8.2%
+
+
 def test_the_committed_dry_study_is_not_converged_at_j19s_setting(tmp_path: Path) -> None:
     """accuracy_cost_free-fall, FM at h_i = 10-30 d_p: at J19's E and at E x0.1 no limit is in reach; one group
     per Young's modulus, and analyze writes the table and the figure."""
