@@ -18,7 +18,8 @@ error and the change of q_inf when the finest member is left out. Where there is
 In a study, the members that differ only in `resolution` form a group (in accuracy_cost_free-fall one per
 Young's modulus); `analyze` writes convergence.csv (one row per group and quantity, with the studies its
 members come from) and figures/convergence.png (runout against 1 / r, the fit, and q_inf with its
-uncertainty at 1 / r = 0). A study that `continues` another (its spec's top-level key, e.g.
+uncertainty at 1 / r = 0), and for a study that varies the resolution alone figures/deposits.png (its
+members' final deposits on each other). A study that `continues` another (its spec's top-level key, e.g.
 convergence_free-fall continues accuracy_cost_free-fall to finer resolutions) takes that study's committed
 members that are its own members at their resolution (`continued_members`) into its groups.
 """
@@ -36,7 +37,7 @@ from scipy.optimize import OptimizeWarning, curve_fit
 
 from cfdem_collapse.errors import StudyError
 from cfdem_collapse.files import replacing, save_figure
-from cfdem_collapse.study.folder import SPEC
+from cfdem_collapse.study.folder import PROFILES, SPEC, member_dir
 from cfdem_collapse.study.members import build_member, expand
 from cfdem_collapse.study.reuse import same_scene
 from cfdem_collapse.study.spec import StudySpec, load_spec, studies_dir
@@ -49,6 +50,7 @@ __all__ = [
     "analyze",
     "continued_members",
     "draw",
+    "draw_deposits",
     "extrapolate",
     "groups",
     "resolution_within",
@@ -312,4 +314,47 @@ def analyze(study: Path, members: pd.DataFrame) -> list[Path]:
     with replacing(study / "convergence.csv") as temporary:
         pd.concat(rows, ignore_index=True).to_csv(temporary, index=False)
     (study / "figures").mkdir(exist_ok=True)
-    return [study / "convergence.csv", draw(found, study / "figures" / "convergence.png")]
+    written = [study / "convergence.csv", draw(found, study / "figures" / "convergence.png")]
+    if len(found) == 1:  # a study that varies the resolution alone: its deposits on each other
+        written += draw_deposits(study, found[0][1], study / "figures" / "deposits.png")
+    return written
+
+
+def draw_deposits(study: Path, group: pd.DataFrame, path: Path) -> list[Path]:
+    """The final deposit of each of the study's own members, h / h_i against (x - l_i) / l_i
+    (post/profiles.csv), with the depths of metrics.DEPOSIT_DEPTHS: where the deposits of the resolutions part.
+    Nothing when no member has its profiles here."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from cfdem_collapse.study.metrics import DEPOSIT_DEPTHS
+
+    spec = load_spec(study / SPEC)
+    own = group[group["source"] == spec.name].sort_values("resolution")
+    drawn = 0
+    fig, ax = plt.subplots(figsize=(6.5, 3.2), constrained_layout=True)
+    for _, row in own.iterrows():
+        profiles = member_dir(study, str(row["id"])) / PROFILES
+        scene = build_member(spec, {"resolution": int(row["resolution"])}).scene
+        if not profiles.is_file() or scene is None:
+            continue
+        table = pd.read_csv(profiles)
+        last = table[table["t"] == table["t"].max()]
+        ax.step((last["x"] - scene.l_i) / scene.l_i, last["h"] / scene.h_i, where="post",
+                label=f"$h_i$ = {row['resolution']:g} $d_p$")  # fmt: skip
+        drawn += 1
+    if not drawn:
+        plt.close(fig)
+        return []
+    for depth in DEPOSIT_DEPTHS:
+        ax.axhline(depth, color="0.6", lw=0.6, ls=":")
+    ax.set_xlabel("$(x - l_i) / l_i$")
+    ax.set_ylabel("$h / h_i$ at the end")
+    ax.set_xlim(left=0.0)
+    ax.set_ylim(0.0, 0.6)
+    ax.legend(frameon=False, fontsize=7)
+    save_figure(fig, path)
+    plt.close(fig)
+    return [path]
