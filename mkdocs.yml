@@ -80,6 +80,7 @@ nav:
           - packing_targets: results/packing_targets.md
           - rondon2011: results/rondon2011.md
           - rondon2011_liquid: results/rondon2011_liquid.md
+          - convergence_free-fall_soft: results/convergence_free-fall_soft.md
   - Benchmarks: benchmarks.md
   - Contributing: contributing.md
   - API: api.md
