@@ -81,6 +81,7 @@ nav:
           - rondon2011: results/rondon2011.md
           - rondon2011_liquid: results/rondon2011_liquid.md
           - convergence_free-fall_soft: results/convergence_free-fall_soft.md
+          - convergence_inertial_soft: results/convergence_inertial_soft.md
   - Benchmarks: benchmarks.md
   - Contributing: contributing.md
   - API: api.md
