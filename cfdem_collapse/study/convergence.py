@@ -55,6 +55,7 @@ __all__ = [
     "groups",
     "resolution_within",
     "table",
+    "with_continued",
 ]
 
 #: The study.csv columns extrapolated: the final runout (x_f - l_i) / l_i, the deposit's fronts at 0.1 and 0.2 h_i
@@ -292,6 +293,15 @@ def continued_members(spec: StudySpec) -> pd.DataFrame:
     return rows[rows["id"].isin(continued)].assign(source=spec.continues)
 
 
+def with_continued(spec: StudySpec, members: pd.DataFrame) -> pd.DataFrame:
+    """The study's own study.csv rows and those it continues (`continued_members`), each with its ``source``."""
+    own = members.assign(source=spec.name)
+    continued = continued_members(spec)
+    if continued.empty:
+        return own
+    return pd.concat([own, continued.reindex(columns=own.columns)], ignore_index=True)
+
+
 def _sources(group: pd.DataFrame) -> str:
     return " ".join(sorted(set(group["source"])))
 
@@ -299,12 +309,7 @@ def _sources(group: pd.DataFrame) -> str:
 def analyze(study: Path, members: pd.DataFrame) -> list[Path]:
     """convergence.csv and figures/convergence.png, when the study (with the members it continues) varies the
     resolution; nothing otherwise."""
-    spec = load_spec(study / SPEC)
-    own = members.assign(source=spec.name)
-    continued = continued_members(spec)
-    if not continued.empty:
-        own = pd.concat([own, continued.reindex(columns=own.columns)], ignore_index=True)
-    found = groups(own)
+    found = groups(with_continued(load_spec(study / SPEC), members))
     if not found:
         return []
     rows = []

@@ -145,11 +145,7 @@ def choose_converged(study: Path, tolerance: float) -> Fidelity | None:
     of the extrapolated value of each of CONVERGED_QUANTITIES that has one (its own members and those it
     continues, `convergence.continued_members`); None where none has one, or no member is that close."""
     spec = load_spec(study / SPEC)
-    members = pd.read_csv(study / "study.csv").assign(source=spec.name)
-    continued = convergence.continued_members(spec)
-    if not continued.empty:
-        members = pd.concat([members, continued.reindex(columns=members.columns)], ignore_index=True)
-    found = convergence.groups(members)
+    found = convergence.groups(convergence.with_continued(spec, pd.read_csv(study / "study.csv")))
     if len(found) != 1:
         return None  # a convergence study holds everything but the resolution: one group
     group = found[0][1].sort_values("resolution")
