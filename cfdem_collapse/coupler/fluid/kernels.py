@@ -145,17 +145,15 @@ def cells_to_faces(x, ax, periodic, out):
 
 @numba.njit(cache=True)
 def _difference_pairs(n, nout, periodic, to_cells):
-    """(upper, lower) points along an axis of n whose difference gives each of the nout outputs (`differences`)."""
+    """(upper, lower) points along an axis of n whose difference gives each of the nout outputs (`differences`):
+    to cells, the faces i + 1 and i; to faces, `_face_pairs` (the same point twice at a non-periodic end face,
+    a difference of 0)."""
+    if not to_cells:
+        lo, up = _face_pairs(n, nout, periodic)
+        return up, lo
     up, lo = np.empty(nout, np.int64), np.empty(nout, np.int64)
     for i in range(nout):
-        if to_cells:  # the cell between faces i and i + 1
-            up[i], lo[i] = (i + 1) % n if periodic else i + 1, i
-        elif periodic:  # the face between cells i - 1 and i
-            up[i], lo[i] = i, (i - 1) % n
-        elif 0 < i < n:
-            up[i], lo[i] = i, i - 1
-        else:  # a non-periodic end face: the same point twice, a difference of 0
-            up[i] = lo[i] = min(i, n - 1)
+        up[i], lo[i] = (i + 1) % n if periodic else i + 1, i
     return up, lo
 
 
