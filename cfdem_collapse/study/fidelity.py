@@ -99,6 +99,11 @@ class Fidelity:
         )
 
 
+def _youngs_factor(scene: Scene) -> float:
+    """The scene's E over its preset's (the presets keep E / (rho_p g d_p) of J19: presets.preset)."""
+    return scene.particles.youngs_modulus / similar_youngs_modulus(presets.E_REF, presets.D_REF, scene.d_p)
+
+
 def choose(study: Path, tolerance: float) -> Fidelity:
     """The cheapest member of the study folder `study` (study.toml + study.csv) within `tolerance`."""
     table_path, spec_path = study / "study.csv", study / "study.toml"
@@ -109,7 +114,6 @@ def choose(study: Path, tolerance: float) -> Fidelity:
     member = next(m for m in expand(spec) if m.id == best["id"])
     assert member.scene is not None
     resolution = int(member.values.get("resolution", spec.base.resolution or presets.DEFAULT_RESOLUTION))
-    preset_e = similar_youngs_modulus(presets.E_REF, presets.D_REF, member.scene.d_p)  # as presets.preset does
     fields = {k: v for k, v in member.values.items() if k not in (*PRESET_AXES, E_FIELD)}
     return Fidelity(
         study=study,
@@ -118,7 +122,7 @@ def choose(study: Path, tolerance: float) -> Fidelity:
         error=float(best["error"]),
         cost_fraction=float(best["cost_fraction"]),
         resolution=resolution,
-        youngs_factor=member.scene.particles.youngs_modulus / preset_e,
+        youngs_factor=_youngs_factor(member.scene),
         fields=fields,
     )
 
@@ -162,7 +166,6 @@ def choose_converged(study: Path, tolerance: float) -> Fidelity | None:
     row = group[group["resolution"] == resolution].iloc[0]
     scene = build_member(spec, {"resolution": int(resolution)}).scene
     assert scene is not None
-    preset_e = similar_youngs_modulus(presets.E_REF, presets.D_REF, scene.d_p)  # as presets.preset does
     limits = {q: float(fit.limit) for q, fit in fits.items() if fit.limit is not None}
     errors = {q: abs(float(row[q]) - limit) / abs(limit) for q, limit in limits.items()}
     against = ", ".join(f"{q} {fit.limit:.4g} +- {fit.uncertainty:.2g}" for q, fit in fits.items())
@@ -174,7 +177,7 @@ def choose_converged(study: Path, tolerance: float) -> Fidelity | None:
         error=max(errors.values()),
         cost_fraction=float(row["cpu_time"]) / float(group["cpu_time"].iloc[-1]),
         resolution=int(resolution),
-        youngs_factor=scene.particles.youngs_modulus / preset_e,
+        youngs_factor=_youngs_factor(scene),
         fields={},
         converged=True,
     )
