@@ -63,7 +63,7 @@ def plotter(view: View, rows: int) -> pyvista.Plotter:
 
     width, height = view.panel_size()
     plot = pyvista.Plotter(off_screen=True, shape=(rows, 1), window_size=[width, height * rows], border=False)
-    plot.set_background("white")  # type: ignore[arg-type]  # pyvista wraps it in a decorator mypy misreads
+    plot.set_background("white")
     return plot
 
 

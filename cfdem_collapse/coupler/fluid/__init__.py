@@ -26,22 +26,25 @@ Uniform Cartesian box of cubic cells (edge h), staggered (MAC) grid (`grid`): p,
 cell centres, component c of U on the faces normal to c, so the face flux needs no Rhie-Chow
 interpolation. One time step (`piso.PisoSolver.step`), as cfdemSolverPiso's PISO loop:
 
-1. momentum predictor (`kernels.momentum_system`, UEqn.H): Euler, convection with the old flux
+1. momentum predictor (`stages.momentum_predictor`, UEqn.H): Euler, convection with the old flux
    (``linear``, ``upwind`` or ``limitedLinear``), ``-div(eps nu grad U)``, implicit Ksl/rho, the
    explicit transpose part; solved with the old pressure by Jacobi sweeps (BiCGStab fall-back);
 2. n_correctors times (pEqn.H): ``rA = 1/A``, ``HbyA``, the pressure equation
    ``div(eps_f^2 rA_f grad p) = div(eps_f HbyA) + d(eps)/dt`` (`pressure`: CG with a geometric
    multigrid V-cycle, warm-started from the extrapolated pressure), ``U = HbyA - rA eps grad p``.
 
-Every operator is a matrix-free 7-point stencil compiled with numba, on work arrays allocated once.
+Every operator is a matrix-free 7-point stencil compiled with numba, on work arrays allocated once; the
+step is three compiled calls (`stages`: the predictor, the pressure operator, the correctors), with no
+Python between its kernels.
 Without any Outlet the pressure is fixed by doubling the diagonal of cell 0 (OpenFOAM's
 setReference) and the mean of the right-hand side (a net d(eps)/dt no velocity field can satisfy)
 is removed and reported as `StepReport.incompatibility`.
 
 Modules: `boundaries` (the conditions of each box face), `grid` (MAC-grid interpolation and
 differences for the coupling fields), `kernels` (the compiled stencils), `pressure` (the pressure
-solve), `piso` (`PisoSolver`, `StepReport`), `solver` (`FluidSolver`: the box's axes reversed
-for the kernels), `openfoam` (blockMeshDict and volFields via foamlib).
+solve), `stages` (the step's compiled stages), `piso` (`PisoSolver`, `StepReport`), `solver`
+(`FluidSolver`: the box's axes reversed for the kernels), `openfoam` (blockMeshDict and volFields via
+foamlib).
 """
 
 from .boundaries import BC, PATCH_NAMES, Boundaries, Inlet, Outlet, Periodic, Wall

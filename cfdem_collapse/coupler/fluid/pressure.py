@@ -352,7 +352,7 @@ class PressureSolver:
     def __init__(self, shape: tuple[int, int, int], periodic: np.ndarray) -> None:
         self.hierarchy = new_hierarchy(shape, periodic)
         self.stencil = finest(self.hierarchy)
-        self._work = tuple(np.zeros(shape) for _ in range(4))
+        self.work = tuple(np.zeros(shape) for _ in range(4))  #: `pcg`'s work arrays
 
     def set_operator(self) -> None:
         """Rebuild the coarse levels after `self.stencil` changed."""
@@ -363,7 +363,7 @@ class PressureSolver:
 
         Raises RuntimeError if CG does not converge in `maxiter` iterations.
         """
-        it, info = pcg(self.hierarchy, b, x, until.tolerance, until.rel_tol, maxiter, *self._work)
+        it, info = pcg(self.hierarchy, b, x, until.tolerance, until.rel_tol, maxiter, *self.work)
         if info != 0:
             raise RuntimeError(f"pressure CG did not reach {until} in {maxiter} iterations")
         return int(it)
