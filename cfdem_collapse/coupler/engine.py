@@ -24,7 +24,8 @@ Steps 3 and 4 read only what step 2 wrote and write disjoint data (the fluid its
 its atoms), so by default the fluid step, and the u, grad p, div tau of t_k+1 that the next exchange
 reads, run on a thread of their own while LIGGGHTS runs (``CFDEM_COLLAPSE_OVERLAP=off``: one after
 the other): a coupling step then costs exchange + max(DEM, fluid) on two cores, with the sequential
-order's results bit for bit. LIGGGHTS, called through ctypes, releases the GIL while it runs.
+order's results bit for bit. LIGGGHTS, called through ctypes, releases the GIL while it runs, and so do
+the fluid step's compiled stages (`fluid.stages`).
 
 On MPI ranks (``mpirun -np N python -m mpi4py -m cfdem_collapse.coupler CASE``) LIGGGHTS runs its own
 domain decomposition on the N ranks (``lammps_open`` with the world communicator); the DEM script's

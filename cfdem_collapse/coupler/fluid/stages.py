@@ -7,6 +7,9 @@ arrays and, around it, NumPy temporaries. Every floating-point operation is the 
 NumPy expressions between them did before, in the same order (`tests/coupler/kernel_by_kernel_fluid.py`
 keeps that kernel-by-kernel step as the oracle, and the tests compare the two to the last bit).
 
+The three stages release the GIL (``nogil``): on the coupler's fluid thread (`coupler.engine`) a step runs
+beside the main thread's Python as well as beside LIGGGHTS.
+
 Arguments are grouped in named tuples of the solver's arrays: `Faces` holds per-component face fields
 (each a tuple of the three components' arrays), `Cells` the cell work fields; `Momentum` the momentum
 control-volume faces of every (component, direction).
@@ -198,7 +201,7 @@ def _cv_terms(c, d, grid, faces, cells, momentum, alpha, options):
         T *= nu / h
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def momentum_predictor(
     grid, faces, cells, momentum, stencils, p, alpha, alpha_old, same_old, ksl, us, f_expl, has_f_expl, options
 ):
@@ -271,7 +274,7 @@ def momentum_predictor(
     return sweeps
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def pressure_operator(grid, faces, stencils, pressure_stencil, hierarchy, options):
     """rA and the face conductances of pEqn.H (`kernels.face_conductance`), the pressure stencil and its
     multigrid levels (`pressure.rebuild`)."""
@@ -283,7 +286,7 @@ def pressure_operator(grid, faces, stencils, pressure_stencil, hierarchy, option
     rebuild(hierarchy)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def correctors(
     grid, faces, cells, stencils, hierarchy, work, p, p_first, n_first, alpha, alpha_old, ddt_eps, controls, options
 ):
