@@ -1,7 +1,8 @@
 """The PISO step kernel by kernel, with NumPy between the kernels: the test oracle of `stages`' compiled stages.
 
 `KernelByKernelSolver` is `piso.PisoSolver` whose `step` runs as it did before the stages were compiled into three
-calls: each kernel of `kernels` and `pressure` called from Python, the fields between them computed by NumPy. It
+calls: each kernel of `kernels` and `pressure` called from Python, the fields between them computed by NumPy; and
+its `div_tau` is the NumPy expression that `stress.div_tau` compiles. It
 does the same floating-point operations in the same order (the closed box's mean of the pressure right-hand side
 is `stages.mean`'s C-order sum here too), so its state must equal the solver's to the last bit, step after step
 (tests/coupler/test_fluid_stages.py).
@@ -14,6 +15,7 @@ import time
 import numpy as np
 
 from cfdem_collapse.coupler.fluid import grid, kernels, stages
+from cfdem_collapse.coupler.fluid.boundaries import Inlet, Wall
 from cfdem_collapse.coupler.fluid.piso import MAX_JACOBI_SWEEPS, SCHEMES, PisoSolver, StepReport
 
 
@@ -258,3 +260,35 @@ class KernelByKernelSolver(PisoSolver):
             for c in range(3):
                 kernels.correct_velocity(c, self._hbya[c], self._rA[c], self._pressure_eps[c], p, g, self._u[c])
         self.p = p
+
+    def div_tau(self) -> np.ndarray:
+        """div(tau) at cell centres, tau = rho nu [grad U + dev(T(grad U))], (nx, ny, nz, 3) [N/m^3].
+
+        viscForce (CFDEMcoupling viscForce.C): F = V_p div_tau. Computed as rho nu [lap U + (2/3)
+        grad(div U)] in NumPy, with the MAC divergence and wall/inlet values as Dirichlet data.
+        """
+        N, per, h = self.N, self.per, self.h
+        U = self.u
+        lap = np.zeros(N + (3,))
+        for c in range(3):
+            for d in range(3):
+                y = np.moveaxis(U[..., c], d, 0)
+                if per[d]:
+                    lo, hi = np.roll(y, 1, axis=0), np.roll(y, -1, axis=0)
+                else:
+                    gl, gh = y[:1].copy(), y[-1:].copy()  # zero-gradient ghosts (outlet)
+                    for s, ghost in ((0, gl), (1, gh)):
+                        bc = self.bc.face(d, s)
+                        inner = y[:1] if s == 0 else y[-1:]
+                        if isinstance(bc, (Wall, Inlet)):
+                            ghost[...] = 2.0 * bc.velocity[c] - inner
+                    lo = np.concatenate([gl, y[:-1]], axis=0)
+                    hi = np.concatenate([y[1:], gh], axis=0)
+                lap[..., c] += np.moveaxis(lo + hi - 2.0 * y, 0, d) / h**2
+        divu = np.zeros(N)
+        for d in range(3):
+            divu += grid.difference_to_cells(self.uf[d], d, per[d]) / h
+        gdiv = np.zeros(N + (3,))
+        for d in range(3):
+            gdiv[..., d] = grid.difference_to_cells(grid.to_faces(divu, d, per[d]), d, per[d]) / h
+        return self.rho * self.nu * (lap + (2.0 / 3.0) * gdiv)

@@ -42,9 +42,9 @@ is removed and reported as `StepReport.incompatibility`.
 
 Modules: `boundaries` (the conditions of each box face), `grid` (MAC-grid interpolation and
 differences for the coupling fields), `kernels` (the compiled stencils), `pressure` (the pressure
-solve), `stages` (the step's compiled stages), `piso` (`PisoSolver`, `StepReport`), `solver`
-(`FluidSolver`: the box's axes reversed for the kernels), `openfoam` (blockMeshDict and volFields via
-foamlib).
+solve), `stages` (the step's compiled stages), `stress` (div tau for the viscous force), `piso`
+(`PisoSolver`, `StepReport`), `solver` (`FluidSolver`: the box's axes reversed for the kernels),
+`openfoam` (blockMeshDict and volFields via foamlib).
 """
 
 from .boundaries import BC, PATCH_NAMES, Boundaries, Inlet, Outlet, Periodic, Wall

@@ -15,8 +15,8 @@ import scipy.sparse.linalg as spla
 
 from cfdem_collapse.scene.definition import ModelType
 
-from . import grid, kernels, stages
-from .boundaries import Boundaries, Inlet, Outlet, Wall
+from . import grid, kernels, stages, stress
+from .boundaries import Boundaries, Inlet, Outlet
 from .controls import TIGHT, SolverControls
 from .pressure import PressureSolver
 
@@ -399,30 +399,8 @@ class PisoSolver:
         """div(tau) at cell centres, tau = rho nu [grad U + dev(T(grad U))], (nx, ny, nz, 3) [N/m^3].
 
         viscForce (CFDEMcoupling viscForce.C): F = V_p div_tau. Computed as rho nu [lap U + (2/3)
-        grad(div U)] with the MAC divergence and wall/inlet values as Dirichlet data.
+        grad(div U)] with the MAC divergence and wall/inlet values as Dirichlet data (`stress.div_tau`).
         """
-        N, per, h = self.N, self.per, self.h
-        U = self.u
-        lap = np.zeros(N + (3,))
-        for c in range(3):
-            for d in range(3):
-                y = np.moveaxis(U[..., c], d, 0)
-                if per[d]:
-                    lo, hi = np.roll(y, 1, axis=0), np.roll(y, -1, axis=0)
-                else:
-                    gl, gh = y[:1].copy(), y[-1:].copy()  # zero-gradient ghosts (outlet)
-                    for s, ghost in ((0, gl), (1, gh)):
-                        bc = self.bc.face(d, s)
-                        inner = y[:1] if s == 0 else y[-1:]
-                        if isinstance(bc, (Wall, Inlet)):
-                            ghost[...] = 2.0 * bc.velocity[c] - inner
-                    lo = np.concatenate([gl, y[:-1]], axis=0)
-                    hi = np.concatenate([y[1:], gh], axis=0)
-                lap[..., c] += np.moveaxis(lo + hi - 2.0 * y, 0, d) / h**2
-        divu = np.zeros(N)
-        for d in range(3):
-            divu += grid.difference_to_cells(self.uf[d], d, per[d]) / h
-        gdiv = np.zeros(N + (3,))
-        for d in range(3):
-            gdiv[..., d] = grid.difference_to_cells(grid.to_faces(divu, d, per[d]), d, per[d]) / h
-        return self.rho * self.nu * (lap + (2.0 / 3.0) * gdiv)
+        out = np.empty(self.N + (3,))
+        stress.div_tau(tuple(self.uf), self._grid, self.rho, self.nu, out)
+        return out
