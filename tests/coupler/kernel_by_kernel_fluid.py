@@ -24,14 +24,6 @@ class KernelByKernelSolver(PisoSolver):
 
     def __init__(self, *args, **options) -> None:
         super().__init__(*args, **options)
-        #: add_direction's array arguments per (c, d): views with axis d first
-        self._direction_views = [
-            [
-                tuple(np.moveaxis(x, d, 0) for x in (*self._cv[c][d], self.uf[c], S.diag, S.lower[d], S.upper[d], b))
-                for d in range(3)
-            ]
-            for c, (S, b) in enumerate(zip(self._stencils, self._b, strict=True))
-        ]
         #: the first corrector's pressure of the step before last and of the last step (initial guesses)
         self._p_first: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
 
@@ -154,8 +146,21 @@ class KernelByKernelSolver(PisoSolver):
                     first, last = 0, self.N[d]
                     kinds = (int(g.kinds[d, 0]), int(g.kinds[d, 1]))
                     ghosts = (float(g.velocity[d, 0, c]), float(g.velocity[d, 1, c]))
-                kernels.add_direction(  # type: ignore[call-arg]
-                    *self._direction_views[c][d], bool(per[d]), first, last, *kinds, *ghosts, scheme, self.h
+                kernels.add_direction(
+                    *self._cv[c][d],
+                    self.uf[c],
+                    S.diag,
+                    S.lower[d],
+                    S.upper[d],
+                    b,
+                    d,
+                    bool(per[d]),
+                    first,
+                    last,
+                    *kinds,
+                    *ghosts,
+                    scheme,
+                    self.h,
                 )
             if not per[c]:  # boundary faces of the c-grid: identity rows, they keep u^n
                 for s in (0, 1):

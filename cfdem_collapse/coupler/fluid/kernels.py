@@ -366,6 +366,26 @@ def _limited_linear(r):
 
 
 @numba.njit(cache=True, inline="always")
+def _at(d, j, a, b):
+    """The index of point j along axis d of line (a, b), the line's other two axes in their order."""
+    if d == 0:
+        return (j, a, b)
+    if d == 1:
+        return (a, j, b)
+    return (a, b, j)
+
+
+@numba.njit(cache=True, inline="always")
+def _extents(shape, d):
+    """(points along d, the other two axes' extents in their order) of a 3-d shape."""
+    if d == 0:
+        return shape[0], shape[1], shape[2]
+    if d == 1:
+        return shape[1], shape[0], shape[2]
+    return shape[2], shape[0], shape[1]
+
+
+@numba.njit(cache=True, inline="always")
 def _limiter(Fj, j, delta, inner, periodic, nf, a, b):
     """F (U_f^limitedLinear - U_f^upwind) on face j of line (a, b): 0.5 psi(r) (U_down - U_up) F, r = upstream
     jump / jump (the jump across face j at delta[j + 1, a, b])."""
@@ -379,8 +399,8 @@ def _limiter(Fj, j, delta, inner, periodic, nf, a, b):
 
 
 @numba.njit(cache=True, inline="always")
-def _assemble_row(i, a, b, jl, jr, face_lo, face_hi, T, diag, lower, upper, rhs, delta, inner, periodic, scheme, h):
-    """Row i of `add_direction` from its lower and upper CV faces, each (F, gamma, ghost, boundary)."""
+def _assemble_row(d, i, a, b, jl, jr, face_lo, face_hi, T, diag, lower, upper, rhs, delta, inner, periodic, scheme, h):
+    """Row i of line (a, b) of `add_direction` from its lower and upper CV faces, each (F, gamma, ghost, boundary)."""
     FL, GL, gL, bL = face_lo
     FR, GR, gR, bR = face_hi
     if scheme == LINEAR:  # U_f = mean of the two sides; the wall value on a boundary face
@@ -391,76 +411,59 @@ def _assemble_row(i, a, b, jl, jr, face_lo, face_hi, T, diag, lower, upper, rhs,
         wR = FR / h if bR == 1 else min(FR, 0.0) / h
     lo = -(GL + wL)
     hi = wR - GR
-    diag[i, a, b] += GL + GR + wL - wR
-    r = (T[jr, a, b] - T[jl, a, b]) / h
+    diag[_at(d, i, a, b)] += GL + GR + wL - wR
+    r = (T[_at(d, jr, a, b)] - T[_at(d, jl, a, b)]) / h
     if bL == 0:
         r -= lo * gL
     else:
-        lower[i, a, b] = lo
+        lower[_at(d, i, a, b)] = lo
     if bR == 1:
         r -= hi * gR
     else:
-        upper[i, a, b] = hi
+        upper[_at(d, i, a, b)] = hi
     if scheme == LIMITED_LINEAR:
         nf = delta.shape[0] - 2
         left = _limiter(FL, jl, delta, inner, periodic, nf, a, b)
         r += (left - _limiter(FR, jr, delta, inner, periodic, nf, a, b)) / h
-    rhs[i, a, b] += r
+    rhs[_at(d, i, a, b)] += r
 
 
-@numba.njit(cache=True)
-def _jumps(u, j, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi, out):
+@numba.njit(cache=True, inline="always")
+def _jumps(d, u, j, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi, out):
     """out[a, b] = the jump of u across CV face j of every line (a, b): u_j - u_(j-1), wrapped if periodic; on a
     box face the wall/inlet value (ghost) or, at an outlet, zero gradient beyond; 0 on the end faces of d = c."""
-    m, A, B = u.shape
+    m, A, B = _extents(u.shape, d)
     if periodic or 0 < j < m:
         above, below = j % m, (j - 1) % m
         for a in range(A):
             for b in range(B):
-                out[a, b] = u[above, a, b] - u[below, a, b]
+                out[a, b] = u[_at(d, above, a, b)] - u[_at(d, below, a, b)]
     elif j == 0 and kind_lo != NO_BOUNDARY:
         for a in range(A):
             for b in range(B):
-                out[a, b] = u[0, a, b] if kind_lo == OUTLET else u[0, a, b] - ghost_lo
+                out[a, b] = u[_at(d, 0, a, b)] if kind_lo == OUTLET else u[_at(d, 0, a, b)] - ghost_lo
     elif j == m and kind_hi != NO_BOUNDARY:
         for a in range(A):
             for b in range(B):
-                out[a, b] = -u[m - 1, a, b] if kind_hi == OUTLET else ghost_hi - u[m - 1, a, b]
+                out[a, b] = -u[_at(d, m - 1, a, b)] if kind_hi == OUTLET else ghost_hi - u[_at(d, m - 1, a, b)]
 
 
-@numba.njit(cache=True)
-def add_direction(
-    F, gamma, T, u, diag, lower, upper, rhs, periodic, first, last, kind_lo, kind_hi, ghost_lo, ghost_hi, scheme, h
+@numba.njit(cache=True, inline="always")
+def _add_direction(
+    d, F, gamma, T, u, diag, lower, upper, rhs, periodic, first, last, kind_lo, kind_hi, ghost_lo, ghost_hi, scheme, h
 ):
-    """Add to the momentum rows of one component the terms of its CV faces along one axis d.
-
-    All arrays are views with axis d first. u, diag, lower, upper (the coefficients along d), rhs:
-    (m, A, B) over the unknowns. F, gamma, T over the CV faces, face j lying between unknowns j - 1
-    and j ((m + 1, A, B); (m, A, B) and wrapped if `periodic`): F the superficial flux eps U of the
-    old velocity [m/s], gamma = eps nu / h^2 [1/s], T the explicit stress flux [m/s^2]
-    (`piso.PisoSolver._cv_terms`). Real CV faces are first..last; on a box face (kind_lo / kind_hi a
-    `FaceKind`, or NO_BOUNDARY) a Wall/Inlet gives u its value ghost_lo / ghost_hi half a cell
-    away (gamma doubled), an Outlet zero gradient (no flux, no diffusion). With NO_BOUNDARY (d = c on a
-    non-periodic axis) the rows 0 and m - 1 are left as they are: their unknowns lie on the box's faces, and
-    the caller gives them rows of their own (`piso.PisoSolver._momentum_predictor`'s identity rows).
-
-    Per unit volume (cfdemSolverPiso/UEqn.H, model A): ``sum_f F_f (U_f - u)/h`` with U_f of
-    `scheme` (LINEAR: the mean of both sides; UPWIND and LIMITED_LINEAR: the upstream value, the
-    latter plus the explicit limitedLinear(1) correction ``F (U_f^LL - U_f^up)``), and
-    ``sum_f gamma_f (u - U_nb)`` of ``-laplacian(voidfraction nuEff, U)``; ``(T_hi - T_lo)/h`` of
-    ``div(voidfraction nuEff dev2(T(grad U)))`` to the right-hand side.
-    """
-    m, A, B = u.shape
+    """`add_direction` along the axis d (a constant where it is inlined, so that its branches fold)."""
+    m, A, B = _extents(u.shape, d)
     if periodic and m == 1:
         return  # a single cell across a periodic axis: no flux
-    nf = F.shape[0]
+    nf = F.shape[d]
     inner = np.zeros(nf)  # 1 where the limitedLinear correction applies
     for j in range(nf):
         inner[j] = 1.0 if periodic or first < j < last else 0.0
     # plane by plane along d, every loop over (a, b) innermost: contiguous in memory unless d is the last axis
     delta = np.zeros((nf + 2, A, B))  # jump across face j at delta[j + 1]; 0 beyond the ends (no upstream face)
     for j in range(nf):
-        _jumps(u, j, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi, delta[j + 1])
+        _jumps(d, u, j, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi, delta[j + 1])
     lo_end, hi_end = (0, m) if periodic else (1, m - 1)  # rows whose two faces are both inner faces
     correction = np.zeros((nf, A, B))  # the limitedLinear correction of each inner face
     if scheme == LIMITED_LINEAR:  # `_limiter`, its two upstream planes chosen per face by value, not by index
@@ -468,7 +471,7 @@ def add_direction(
             below, above = ((j - 1) % nf + 1, (j + 1) % nf + 1) if periodic else (j, j + 2)
             for a in range(A):
                 for b in range(B):
-                    Fj, dj = F[j, a, b], delta[j + 1, a, b]
+                    Fj, dj = F[_at(d, j, a, b)], delta[j + 1, a, b]
                     upstream = delta[below, a, b] if Fj > 0 else delta[above, a, b]
                     ratio = upstream / dj if abs(dj) > 1e-300 else 0.0
                     sg = 1.0 if Fj > 0 else (-1.0 if Fj < 0 else 0.0)
@@ -477,18 +480,18 @@ def add_direction(
         jr = i + 1 - (m if periodic and i == m - 1 else 0)
         for a in range(A):
             for b in range(B):
-                FL, FR = F[i, a, b], F[jr, a, b]
+                FL, FR = F[_at(d, i, a, b)], F[_at(d, jr, a, b)]
                 if scheme == LINEAR:
                     wL, wR = 0.5 * FL / h, 0.5 * FR / h
                 else:
                     wL, wR = max(FL, 0.0) / h, min(FR, 0.0) / h
-                GL, GR = gamma[i, a, b], gamma[jr, a, b]
-                diag[i, a, b] += GL + GR + wL - wR
-                lower[i, a, b] = -(GL + wL)
-                upper[i, a, b] = wR - GR
-                r = (T[jr, a, b] - T[i, a, b]) / h
+                GL, GR = gamma[_at(d, i, a, b)], gamma[_at(d, jr, a, b)]
+                diag[_at(d, i, a, b)] += GL + GR + wL - wR
+                lower[_at(d, i, a, b)] = -(GL + wL)
+                upper[_at(d, i, a, b)] = wR - GR
+                r = (T[_at(d, jr, a, b)] - T[_at(d, i, a, b)]) / h
                 r += (correction[i, a, b] - correction[jr, a, b]) / h
-                rhs[i, a, b] += r
+                rhs[_at(d, i, a, b)] += r
     if periodic or kind_lo == NO_BOUNDARY:
         return  # no box face along d; the rows 0 and m - 1 are then unknowns on box faces, set by the caller
     # the two rows next to a box face, each from its two faces' (F, gamma, ghost, which box face): a Wall/Inlet
@@ -496,14 +499,56 @@ def add_direction(
     outlet_lo, outlet_hi = kind_lo == OUTLET, kind_hi == OUTLET
     for a in range(A):
         for b in range(B):
-            box = (0.0, 0.0, 0.0, 0) if outlet_lo else (F[0, a, b], 2.0 * gamma[0, a, b], ghost_lo, 0)
-            inside = (F[1, a, b], gamma[1, a, b], 0.0, -1)
-            _assemble_row(0, a, b, 0, 1, box, inside, T, diag, lower, upper, rhs, delta, inner, periodic, scheme, h)
-            box = (0.0, 0.0, 0.0, 1) if outlet_hi else (F[m, a, b], 2.0 * gamma[m, a, b], ghost_hi, 1)
-            inside = (F[m - 1, a, b], gamma[m - 1, a, b], 0.0, -1)
+            box = (0.0, 0.0, 0.0, 0) if outlet_lo else (F[_at(d, 0, a, b)], 2.0 * gamma[_at(d, 0, a, b)], ghost_lo, 0)
+            inside = (F[_at(d, 1, a, b)], gamma[_at(d, 1, a, b)], 0.0, -1)
+            _assemble_row(d, 0, a, b, 0, 1, box, inside, T, diag, lower, upper, rhs, delta, inner, periodic, scheme, h)
+            box = (0.0, 0.0, 0.0, 1) if outlet_hi else (F[_at(d, m, a, b)], 2.0 * gamma[_at(d, m, a, b)], ghost_hi, 1)
+            inside = (F[_at(d, m - 1, a, b)], gamma[_at(d, m - 1, a, b)], 0.0, -1)
             _assemble_row(
-                m - 1, a, b, m - 1, m, inside, box, T, diag, lower, upper, rhs, delta, inner, periodic, scheme, h
+                d, m - 1, a, b, m - 1, m, inside, box, T, diag, lower, upper, rhs, delta, inner, periodic, scheme, h
             )
+
+
+@numba.njit(cache=True)
+def add_direction(
+    F, gamma, T, u, diag, lower, upper, rhs, d, periodic, first, last, kind_lo, kind_hi, ghost_lo, ghost_hi, scheme, h
+):
+    """Add to the momentum rows of one component the terms of its CV faces along one axis d.
+
+    All arrays are the component's own (C order; axis d is the direction): u, diag, lower, upper (the
+    coefficients along d), rhs over the unknowns, m of them along d. F, gamma, T over the CV faces along d,
+    face j lying between unknowns j - 1 and j (m + 1 along d; m and wrapped if `periodic`): F the superficial
+    flux eps U of the old velocity [m/s], gamma = eps nu / h^2 [1/s], T the explicit stress flux [m/s^2]
+    (`stages._cv_terms`). Real CV faces are first..last; on a box face (kind_lo / kind_hi a
+    `FaceKind`, or NO_BOUNDARY) a Wall/Inlet gives u its value ghost_lo / ghost_hi half a cell
+    away (gamma doubled), an Outlet zero gradient (no flux, no diffusion). With NO_BOUNDARY (d = c on a
+    non-periodic axis) the rows 0 and m - 1 are left as they are: their unknowns lie on the box's faces, and
+    the caller gives them rows of their own (`stages.momentum_predictor`'s identity rows).
+
+    Per unit volume (cfdemSolverPiso/UEqn.H, model A): ``sum_f F_f (U_f - u)/h`` with U_f of
+    `scheme` (LINEAR: the mean of both sides; UPWIND and LIMITED_LINEAR: the upstream value, the
+    latter plus the explicit limitedLinear(1) correction ``F (U_f^LL - U_f^up)``), and
+    ``sum_f gamma_f (u - U_nb)`` of ``-laplacian(voidfraction nuEff, U)``; ``(T_hi - T_lo)/h`` of
+    ``div(voidfraction nuEff dev2(T(grad U)))`` to the right-hand side.
+
+    One copy of the assembly per axis, each with its d a constant: every array is indexed in its own C
+    layout (views with d first would be strided, which numba cannot vectorise).
+    """
+    if d == 0:
+        _add_direction(
+            0, F, gamma, T, u, diag, lower, upper, rhs, periodic, first, last, kind_lo, kind_hi, ghost_lo, ghost_hi,
+            scheme, h,
+        )  # fmt: skip
+    elif d == 1:
+        _add_direction(
+            1, F, gamma, T, u, diag, lower, upper, rhs, periodic, first, last, kind_lo, kind_hi, ghost_lo, ghost_hi,
+            scheme, h,
+        )  # fmt: skip
+    else:
+        _add_direction(
+            2, F, gamma, T, u, diag, lower, upper, rhs, periodic, first, last, kind_lo, kind_hi, ghost_lo, ghost_hi,
+            scheme, h,
+        )  # fmt: skip
 
 
 @numba.njit(cache=True)

@@ -94,14 +94,6 @@ def _plane(x, ax, i):
     return x[:, :, i]
 
 
-@numba.njit(cache=True, inline="always")
-def _axis_first(x, d):
-    """x with axis d = 1 or 2 first (np.moveaxis(x, d, 0), a view)."""
-    if d == 1:
-        return x.transpose((1, 0, 2))
-    return x.transpose((2, 0, 1))
-
-
 @numba.njit(cache=True)
 def mean(x):
     """The mean of x, summed in C order (the same bits in every caller)."""
@@ -239,19 +231,10 @@ def momentum_predictor(
                 first, last = 0, alpha.shape[d]
                 kind_lo, kind_hi = grid.kinds[d, 0], grid.kinds[d, 1]
                 ghost_lo, ghost_hi = grid.velocity[d, 0, c], grid.velocity[d, 1, c]
-            F, gamma, T = momentum.F[c][d], momentum.gamma[c][d], momentum.T[c][d]
-            lower, upper = S.lower[d], S.upper[d]
-            if d == 0:  # axis 0 is first already: the C-ordered arrays themselves, whose inner loop vectorises
-                kernels.add_direction(
-                    F, gamma, T, uf, S.diag, lower, upper, b, per[d], first, last, kind_lo, kind_hi, ghost_lo,
-                    ghost_hi, options.scheme, grid.h,
-                )  # fmt: skip
-            else:
-                kernels.add_direction(
-                    _axis_first(F, d), _axis_first(gamma, d), _axis_first(T, d), _axis_first(uf, d),
-                    _axis_first(S.diag, d), _axis_first(lower, d), _axis_first(upper, d), _axis_first(b, d), per[d],
-                    first, last, kind_lo, kind_hi, ghost_lo, ghost_hi, options.scheme, grid.h,
-                )  # fmt: skip
+            kernels.add_direction(
+                momentum.F[c][d], momentum.gamma[c][d], momentum.T[c][d], uf, S.diag, S.lower[d], S.upper[d], b, d,
+                per[d], first, last, kind_lo, kind_hi, ghost_lo, ghost_hi, options.scheme, grid.h,
+            )  # fmt: skip
         if not per[c]:  # boundary faces of the c-grid: identity rows, they keep u^n
             for s in range(2):
                 end = 0 if s == 0 else uf.shape[c] - 1
