@@ -14,7 +14,10 @@ Both solve tightly (controls.TIGHT, 2 correctors). A third run solves as the cou
 the rendered case's system/fvSolution (cfdemSolverPiso's: 4 correctors, p tolerance 1e-7 relTol 0.05,
 pFinal relTol 0, U 1e-7): its cost, and its differences to the tight solve. A fourth solves the same with
 `piso.PisoSolver` on the box's own axes (z, the periodic width of 5 cells, innermost) instead of
-`FluidSolver`'s reversed ones (x innermost): what the layout is worth.
+`FluidSolver`'s reversed ones (x innermost): what the layout is worth. A fifth solves it kernel by kernel
+(tests/coupler/kernel_by_kernel_fluid.py: each kernel called from Python, NumPy between them, the same bits):
+what compiling the step into its three stages (`fluid.stages`) is worth. The split of the case's solve is by
+stage: momentum predictor, pressure operator, correctors (with the CG solves).
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_fluid_step.py [--steps 200]
 """
@@ -43,8 +46,10 @@ from cfdem_collapse.case.render import render_case  # noqa: E402
 from cfdem_collapse.coupler import fluid as fluid_mod  # noqa: E402
 from cfdem_collapse.coupler.fluid.controls import from_fv_solution  # noqa: E402
 from cfdem_collapse.coupler.fluid.piso import PisoSolver  # noqa: E402
+from cfdem_collapse.coupler.fluid.solver import reversed_boundaries  # noqa: E402
 from cfdem_collapse.scene import presets  # noqa: E402
 from tests.coupler import csr_reference_fluid as reference_mod  # noqa: E402
+from tests.coupler.kernel_by_kernel_fluid import KernelByKernelSolver  # noqa: E402
 
 MESHES = [(25, 14, 5), (75, 40, 5)]
 DT, NU, RHO, L = 9.85e-6, 1e-6, 1000.0, 0.3
@@ -69,6 +74,16 @@ def inputs(shape, n_steps: int, seed: int = 0):
         out.append((alpha, alpha if old is None else old, ksl, us))
         old = alpha
     return h, out
+
+
+class KernelByKernelFluid(fluid_mod.FluidSolver):
+    """`FluidSolver` with the kernel-by-kernel step underneath (the stages' baseline, on the same reversed axes)."""
+
+    def __init__(self, shape, h, nu, rho, dt, boundaries=None, **options) -> None:
+        super().__init__(shape, h, nu, rho, dt, boundaries, **options)
+        self.solver = KernelByKernelSolver(
+            self.N[::-1], h, nu, rho, dt=dt, boundaries=reversed_boundaries(self.bc), **options
+        )
 
 
 def run(mod, shape, n_steps: int, solver_class=None, **options):
@@ -102,6 +117,7 @@ def main() -> None:
             ("reference", reference_mod, None, {}),
             ("case fvSol.", fluid_mod, None, {"controls": case_controls}),
             ("box order", fluid_mod, PisoSolver, {"controls": case_controls}),
+            ("kernel-wise", fluid_mod, KernelByKernelFluid, {"controls": case_controls}),
         )
         for name, mod, solver_class, options in runs:
             solver, rep, wall, cpu, reports = run(mod, shape, args.steps, solver_class, **options)
@@ -118,8 +134,9 @@ def main() -> None:
                 print(
                     "            wall split: " + ", ".join(f"{f} {t:.2f} ms" for f, t in zip(SPLIT, split, strict=True))
                 )
-        print(f"    box order / case fvSol.: wall {res['box order'][1] / res['case fvSol.'][1]:.2f}x, "
-              f"CPU {res['box order'][2] / res['case fvSol.'][2]:.2f}x")  # fmt: skip
+        for other in ("box order", "kernel-wise"):
+            print(f"    {other} / case fvSol.: wall {res[other][1] / res['case fvSol.'][1]:.2f}x, "
+                  f"CPU {res[other][2] / res['case fvSol.'][2]:.2f}x")  # fmt: skip
         for other, base in (("reference", "matrix-free"), ("matrix-free", "case fvSol.")):
             (a, wa, ca), (b, wb, cb) = res[base], res[other]
             du = max(np.abs(a.uf[c] - b.uf[c]).max() for c in range(3))
