@@ -27,37 +27,18 @@ class KernelByKernelSolver(PisoSolver):
         #: the first corrector's pressure of the step before last and of the last step (initial guesses)
         self._p_first: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
 
-    def step(
+    def _advance(
         self,
-        alpha: np.ndarray | None = None,
-        alpha_old: np.ndarray | None = None,
-        ksl: np.ndarray | None = None,
-        us: np.ndarray | None = None,
-        f_expl: np.ndarray | None = None,
-        ddt_eps: np.ndarray | None = None,
+        t0: float,
+        alpha: np.ndarray,
+        alpha_old: np.ndarray,
+        ksl: np.ndarray,
+        us: np.ndarray,
+        f_expl: np.ndarray | None,
+        ddt_eps: np.ndarray,
     ) -> StepReport:
-        """Advance by dt. alpha, alpha_old, ksl, ddt_eps: (nx, ny, nz); us, f_expl: (nx, ny, nz, 3).
-
-        Defaults: alpha = 1, alpha_old = alpha (no d eps/dt), ksl = 0, us = 0, f_expl = 0.
-        ``ddt_eps`` [1/s], if given, is the d(eps)/dt of the continuity equation whatever ``ddt_alpha``
-        (CFDEM's ``useDDTvoidfraction a``: the divergence of the grains' volume flux,
-        `flux_divergence`). Returns a `StepReport` (also kept as ``last_report``).
-        """
-        t0 = time.perf_counter()
-        N, dt = self.N, self.dt
-        # C-ordered float64 inputs: the compiled kernels see one array type (no recompilation)
-        alpha = np.ones(N) if alpha is None else np.ascontiguousarray(alpha, float).reshape(N)
-        alpha_old = alpha if alpha_old is None else np.ascontiguousarray(alpha_old, float).reshape(N)
-        ksl = np.zeros(N) if ksl is None else np.ascontiguousarray(ksl, float).reshape(N)
-        us = np.zeros(N + (3,)) if us is None else np.ascontiguousarray(us, float).reshape(N + (3,))
-        self.alpha, self.ksl, self.us = alpha, ksl, us
-        if ddt_eps is not None:
-            ddt_eps = np.ascontiguousarray(ddt_eps, float).reshape(N)
-        elif self.ddt_alpha:
-            ddt_eps = np.subtract(alpha, alpha_old, out=self._scratch)
-            ddt_eps /= dt
-        else:
-            ddt_eps = self._zero
+        """The step kernel by kernel (the module docstring)."""
+        dt = self.dt
         report = StepReport(0.0, 0.0)
         self._momentum_predictor(alpha, alpha_old, ksl=ksl, us=us, f_expl=f_expl, report=report)
         t1 = time.perf_counter()

@@ -263,11 +263,23 @@ class PisoSolver:
         the correctors. Returns a `StepReport` (also kept as ``last_report``).
         """
         t0 = time.perf_counter()
+        alpha, alpha_old, ksl, us, ddt_eps = self._step_inputs(alpha, alpha_old, ksl, us, ddt_eps)
+        return self._advance(t0, alpha, alpha_old, ksl, us, f_expl, ddt_eps)
+
+    def _step_inputs(
+        self,
+        alpha: np.ndarray | None,
+        alpha_old: np.ndarray | None,
+        ksl: np.ndarray | None,
+        us: np.ndarray | None,
+        ddt_eps: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """`step`'s inputs as C-ordered float64 arrays (the compiled stages see one array type: no recompilation),
+        their defaults filled in, and the d(eps)/dt of the continuity equation; alpha, ksl, us kept as the last
+        step's."""
         N, dt = self.N, self.dt
-        # C-ordered float64 inputs: the compiled stages see one array type (no recompilation)
-        same_old = alpha_old is None
         alpha = np.ones(N) if alpha is None else np.ascontiguousarray(alpha, float).reshape(N)
-        alpha_old = alpha if same_old else np.ascontiguousarray(alpha_old, float).reshape(N)
+        alpha_old = alpha if alpha_old is None else np.ascontiguousarray(alpha_old, float).reshape(N)
         ksl = np.zeros(N) if ksl is None else np.ascontiguousarray(ksl, float).reshape(N)
         us = np.zeros(N + (3,)) if us is None else np.ascontiguousarray(us, float).reshape(N + (3,))
         self.alpha, self.ksl, self.us = alpha, ksl, us
@@ -278,6 +290,21 @@ class PisoSolver:
             ddt_eps /= dt
         else:
             ddt_eps = self._zero
+        return alpha, alpha_old, ksl, us, ddt_eps
+
+    def _advance(
+        self,
+        t0: float,
+        alpha: np.ndarray,
+        alpha_old: np.ndarray,
+        ksl: np.ndarray,
+        us: np.ndarray,
+        f_expl: np.ndarray | None,
+        ddt_eps: np.ndarray,
+    ) -> StepReport:
+        """The step from `_step_inputs`' arrays (alpha_old is alpha: no d eps/dt), started at perf_counter t0."""
+        N, dt = self.N, self.dt
+        same_old = alpha_old is alpha
         force = self._no_force if f_expl is None else np.ascontiguousarray(f_expl, float).reshape(N + (3,))
         options = self._options()
         g, faces, stencils = self._grid, self._faces, self._stencil_tuple
