@@ -196,7 +196,8 @@ def test_slurm_gives_the_local_numbers(
     pd.testing.assert_frame_equal(ours, local)
 
 
-#: One tiny member that needs a few minutes of release: Slurm's time limit (1 min) stops it part-way.
+#: One tiny member that needs a few minutes of release (about 2 CPU-min on a 2-core AMD EPYC, where 5 s of release
+#: took 38 CPU-s and slurmctld let it finish at 60 s): Slurm's time limit (1 min) stops it part-way.
 LONG_SPEC = """\
 name = "time-limit"
 description = "one member longer than its Slurm time limit"
@@ -208,7 +209,7 @@ size = "M"
 resolution = 6
 
 [set]
-numerics.end_time = 5.0
+numerics.end_time = 15.0
 numerics.n_frames = 50
 particles.youngs_modulus = 2.5e6
 

@@ -156,9 +156,11 @@ class PisoSolver:
                 )
             )
         )  # fmt: skip
+        one, two = self._cell_work
         self._cells = stages.Cells(
-            self._divergence, *self._cell_work, self._ksl_us, self._rhs_p, self._cont, self._ones
-        )
+            divergence=self._divergence, one=one, two=two, ksl_us=self._ksl_us, rhs_p=self._rhs_p, cont=self._cont,
+            ones=self._ones,
+        )  # fmt: skip
         flux, gamma, stress = (tuple(tuple(self._cv[c][d][k] for d in range(3)) for c in range(3)) for k in range(3))
         self._momentum = stages.Momentum(flux, gamma, stress, tuple(tuple(self._edge[c]) for c in range(3)))
         self._stencil_tuple = tuple(self._stencils)
@@ -263,8 +265,8 @@ class PisoSolver:
         the correctors. Returns a `StepReport` (also kept as ``last_report``).
         """
         t0 = time.perf_counter()
-        alpha, alpha_old, ksl, us, ddt_eps = self._step_inputs(alpha, alpha_old, ksl, us, ddt_eps)
-        return self._advance(t0, alpha, alpha_old, ksl, us, f_expl, ddt_eps)
+        alpha, alpha_old, ksl, us, ddt_eps = self._step_inputs(alpha, alpha_old, ksl=ksl, us=us, ddt_eps=ddt_eps)
+        return self._advance(t0, alpha, alpha_old, ksl=ksl, us=us, f_expl=f_expl, ddt_eps=ddt_eps)
 
     def _step_inputs(
         self,
