@@ -37,7 +37,7 @@ from cfdem_collapse.run.engines import (
 )
 from cfdem_collapse.run.lock import case_lock
 from cfdem_collapse.run.manifest import Manifest
-from cfdem_collapse.run.packing_search import packing_record, set_aside_rejected
+from cfdem_collapse.run.packing_search import packing_pending, packing_record, set_aside_rejected
 from cfdem_collapse.run.processes import Command, CommandInterrupted, DiskFull, DiskGuard, execute, mpirun_version, tail
 from cfdem_collapse.run.progress import ProgressBar
 from cfdem_collapse.scene.definition import Scene
@@ -50,6 +50,21 @@ def archive_outputs(case: Path) -> Path:
     target = archive_folder(case)
     set_aside(case, [src for src in [case / rel for rel in RUN_OUTPUTS] + cfd_outputs(case) if src.exists()], target)
     return target
+
+
+def _kept_records(case: Path, scene: Scene, before: dict[str, Any]) -> dict[str, Any]:
+    """What the new manifest of a forced run takes from the one before: the records of the commands whose products
+    --force keeps and the run reuses (the mesh, a finished packing: `paths.RUN_OUTPUTS`), and the packing's own
+    record, so that the run still says how its column was packed (grains, phi) and what all of it cost."""
+    kept = set()
+    if (CasePaths(case).cfd / "constant/polyMesh/points").exists():
+        kept |= {"blockMesh", "checkMesh"}
+    if not packing_pending(case, scene):  # a search's packing is not kept: its attempts' logs went to archive/
+        kept.add("packing")
+    records: dict[str, Any] = {"commands": [c for c in before.get("commands", []) if c.get("name") in kept]}
+    if "packing" in kept and "packing" in before:
+        records["packing"] = before["packing"]
+    return records
 
 
 def _check_state(case: Path, manifest: Manifest, options: RunOptions) -> None:
@@ -86,8 +101,11 @@ def run_case(case: Path, options: RunOptions | None = None, *, console: Console 
         _check_state(case, manifest, options)
         commands = engine_commands(case, scene, options)
         if options.force and manifest.status:
+            before = manifest.data
             console.print(f"previous results moved to {archive_outputs(case)}")
             manifest = Manifest.open(case)
+            manifest.data.update(_kept_records(case, scene, before))
+            commands = engine_commands(case, scene, options)  # the packing of a search starts again
         if options.resume:
             _set_aside_for_resume(case, scene, options.engine, console)
         set_aside_rejected(case, scene)

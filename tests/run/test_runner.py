@@ -182,7 +182,14 @@ def test_force_archives_previous_results(packed: Path) -> None:
     archives = list((packed / "archive").iterdir())
     assert len(archives) == 1
     assert sorted(p.name for p in (archives[0] / DUMP_DIR).glob("dump*")) == before
-    assert json.loads((archives[0] / "manifest.json").read_text())["status"] == "finished"
+    old = json.loads((archives[0] / "manifest.json").read_text())
+    assert old["status"] == "finished"
+    # the packing is kept and reused: the new manifest keeps its record (grains, phi) and its command's cost
+    new = json.loads((packed / "manifest.json").read_text())
+    assert new["status"] == "finished" and new["packing"] == old["packing"] and new["packing"]["grains"] > 0
+    packing = [c for c in old["commands"] if c["name"] == "packing"]
+    assert packing and [c for c in new["commands"] if c["name"] == "packing"] == packing
+    assert new["cpu_time"] >= sum(c["cpu_time"] for c in packing) + new["commands"][-1]["cpu_time"]
 
 
 def test_dry_run_prints_commands(tmp_path: Path) -> None:
