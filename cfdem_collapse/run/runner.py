@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import platform
+import shutil
 import sys
 import time
 from dataclasses import replace
@@ -25,7 +26,7 @@ from rich.console import Console
 
 from cfdem_collapse import __version__
 from cfdem_collapse.case.checkpoints import archive_folder, frames_after, prepare_resume, set_aside
-from cfdem_collapse.case.paths import RUN_OUTPUTS, CasePaths, cfd_outputs, output_step
+from cfdem_collapse.case.paths import LOGS, RUN_OUTPUTS, CasePaths, cfd_outputs, output_step
 from cfdem_collapse.errors import MissingFileError, RunError
 from cfdem_collapse.run.engines import (
     Engine,
@@ -52,19 +53,35 @@ def archive_outputs(case: Path) -> Path:
     return target
 
 
-def _kept_records(case: Path, scene: Scene, before: dict[str, Any]) -> dict[str, Any]:
-    """What the new manifest of a forced run takes from the one before: the records of the commands whose products
-    --force keeps and the run reuses (the mesh, a finished packing: `paths.RUN_OUTPUTS`), and the packing's own
-    record, so that the run still says how its column was packed (grains, phi) and what all of it cost."""
-    kept = set()
-    if (CasePaths(case).cfd / "constant/polyMesh/points").exists():
-        kept |= {"blockMesh", "checkMesh"}
-    if not packing_pending(case, scene):  # a search's packing is not kept: its attempts' logs went to archive/
-        kept.add("packing")
-    records: dict[str, Any] = {"commands": [c for c in before.get("commands", []) if c.get("name") in kept]}
-    if "packing" in kept and "packing" in before:
-        records["packing"] = before["packing"]
-    return records
+def _restore_logs(case: Path, records: list[dict[str, Any]], archive: Path) -> list[Path]:
+    """Copy the logs of `records` back from `archive` into the case's logs/ (the archive stays whole)."""
+    restored = []
+    for record in records:
+        name = Path(record["log"]).name
+        source, target = archive / LOGS / name, CasePaths(case).logs / name
+        if source.is_file() and not target.exists():
+            shutil.copy2(source, target)
+            restored.append(target)
+    return restored
+
+
+def _kept_records(case: Path, scene: Scene, before: dict[str, Any], archive: Path) -> dict[str, Any]:
+    """What a forced run takes from the run before, whose outputs went to `archive`: --force keeps the mesh and a
+    finished packing and the run reuses them (`paths.RUN_OUTPUTS`), so their commands' records and logs and the
+    packing's record stay the case's: the run still says how its column was packed (grains, phi) and what all of
+    it cost. A search's packing that was not accepted is not kept (the search starts again)."""
+    commands = before.get("commands", [])
+    mesh = [c for c in commands if c.get("name") in ("blockMesh", "checkMesh")]
+    if not (CasePaths(case).cfd / "constant/polyMesh/points").exists():
+        mesh = []
+    _restore_logs(case, mesh, archive)
+    packing = [c for c in commands if c.get("name") == "packing"]
+    restored = _restore_logs(case, packing, archive)
+    if packing_pending(case, scene):
+        for log in restored:
+            log.unlink()
+        return {"commands": mesh}
+    return {"commands": mesh + packing, "packing": before.get("packing", {})}
 
 
 def _check_state(case: Path, manifest: Manifest, options: RunOptions) -> None:
@@ -101,10 +118,11 @@ def run_case(case: Path, options: RunOptions | None = None, *, console: Console 
         _check_state(case, manifest, options)
         commands = engine_commands(case, scene, options)
         if options.force and manifest.status:
-            before = manifest.data
-            console.print(f"previous results moved to {archive_outputs(case)}")
+            before, archive = manifest.data, archive_outputs(case)
+            console.print(f"previous results moved to {archive}")
+            CasePaths(case).logs.mkdir(exist_ok=True)
             manifest = Manifest.open(case)
-            manifest.data.update(_kept_records(case, scene, before))
+            manifest.data.update(_kept_records(case, scene, before, archive))
             commands = engine_commands(case, scene, options)  # the packing of a search starts again
         if options.resume:
             _set_aside_for_resume(case, scene, options.engine, console)

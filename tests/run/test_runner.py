@@ -190,6 +190,7 @@ def test_force_archives_previous_results(packed: Path) -> None:
     packing = [c for c in old["commands"] if c["name"] == "packing"]
     assert packing and [c for c in new["commands"] if c["name"] == "packing"] == packing
     assert new["cpu_time"] >= sum(c["cpu_time"] for c in packing) + new["commands"][-1]["cpu_time"]
+    assert all(Path(c["log"]).is_file() for c in new["commands"])  # the packing's log, from which study.csv reads phi
 
 
 def test_dry_run_prints_commands(tmp_path: Path) -> None:
