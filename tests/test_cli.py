@@ -211,7 +211,7 @@ def test_fidelity_runs_the_committed_studys_cheapest_settings(regime: str, tmp_p
     assert status == 0 and "in.liggghts_init" in output and not (tmp_path / "S").exists(), output
 
 
-@pytest.mark.parametrize("regime", ["free-fall"])  # the inertial ladder (to 40 d_p) converges in nothing yet
+@pytest.mark.parametrize("regime", ["free-fall", "inertial"])
 def test_fidelity_takes_the_resolution_the_committed_convergence_study_found(regime: str, tmp_path: Path) -> None:
     """Where a committed convergence study extrapolates, `--fidelity 5pct` runs the resolution from which its
     convergence.csv finds every member within 5% of the extrapolated value of each quantity that has one."""
@@ -236,14 +236,17 @@ def test_fidelity_takes_the_resolution_the_committed_convergence_study_found(reg
             assert quantity in output
 
 
-def test_fidelity_falls_back_to_the_accuracy_cost_study_where_no_ladder_converges() -> None:
-    """The committed inertial ladder (14-40 d_p) extrapolates none of the quantities: the accuracy-cost choice."""
+def test_fidelity_falls_back_to_the_accuracy_cost_study_where_no_ladder_member_is_close_enough() -> None:
+    """The committed inertial ladder (14-40 d_p) has no member within 0.1% of its extrapolated deposit front (the
+    finest is 4% from it), and the viscous regime has no ladder: --fidelity then takes the accuracy-cost choice."""
     from cfdem_collapse.scene.scaling import Regime
     from cfdem_collapse.study.fidelity import choose, choose_converged, choose_for, ladders, results_for
 
     studies = ladders(Regime.INERTIAL)
-    assert studies and all(choose_converged(study, 0.05) is None for study in studies)
-    assert choose_for(Regime.INERTIAL, 0.05) == choose(results_for(Regime.INERTIAL), 0.05)
+    assert studies and all(choose_converged(study, 0.001) is None for study in studies)
+    assert choose_for(Regime.INERTIAL, 0.001) == choose(results_for(Regime.INERTIAL), 0.001)
+    assert not ladders(Regime.VISCOUS)
+    assert choose_for(Regime.VISCOUS, 0.05) == choose(results_for(Regime.VISCOUS), 0.05)
 
 
 def _needed(study: Path) -> int | None:
