@@ -136,15 +136,29 @@ def mid_plane(centres: np.ndarray, velocity: np.ndarray, width: float) -> MidPla
     return MidPlane(centres[layer], velocity[layer])
 
 
-def fluid_at(case: Path, scene: Scene, times: Sequence[float]) -> list[MidPlane | None]:
-    """Mid-plane fluid velocity at each time: from the CFD time within TIME_MATCH_FRACTION DEM steps, else None."""
+def fluid_at(
+    case: Path, scene: Scene, times: Sequence[float], on_torn: Callable[[str], None] | None = None
+) -> list[MidPlane | None]:
+    """Mid-plane fluid velocity at each time: from the CFD time within TIME_MATCH_FRACTION DEM steps, else None.
+
+    With `on_torn`, the last CFD time's U cut while it was written (a run killed, or still running, then) gives
+    None and `on_torn` hears why (`foam_fields.time_fields`); without it, it is an error."""
     if scene.fluid is None or not has_fluid_output(case):
         return [None] * len(times)
     cfd = cfd_dir(case)
     written = foam_times(cfd, VELOCITY)
     index = match_times(np.asarray(times), np.array([t.time for t in written]), TIME_MATCH_FRACTION * scene.dt)
     centres = cell_centres(cfd)
-    return [None if i < 0 else mid_plane(centres, read_field(cfd, VELOCITY, written[i]), scene.size[2]) for i in index]
+    planes: list[MidPlane | None] = []
+    for i in index:
+        try:
+            planes.append(None if i < 0 else mid_plane(centres, read_field(cfd, VELOCITY, written[i]), scene.size[2]))
+        except FluidOutputError as error:
+            if on_torn is None or i != len(written) - 1:
+                raise
+            on_torn(f"the snapshots skipped the incomplete CFD time {written[i].name}: {error}")
+            planes.append(None)
+    return planes
 
 
 @dataclass(frozen=True)
@@ -172,7 +186,7 @@ def snapshots(
     ratios = FIG3_INSTANTS[scene.regime] if instants is None else instants
     frames = read_frames(CasePaths(case).dumps, on_torn=on_torn)
     picked = pick_frames(frames, [r * scene.regime_time for r in ratios], scene.dt)
-    fluid = fluid_at(case, scene, [p.time for p in picked])
+    fluid = fluid_at(case, scene, [p.time for p in picked], on_torn)
     return [Snapshot(p, f) for p, f in zip(picked, fluid, strict=True)]
 
 

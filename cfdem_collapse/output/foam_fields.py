@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
-from foamlib import FoamFieldFile, FoamFile
+from foamlib import FoamFieldFile, FoamFile, FoamFileDecodeError
 
 from cfdem_collapse.errors import FluidOutputError
 from cfdem_collapse.output.dumps import Frame, dump_files
@@ -358,8 +358,12 @@ def read_internal_field(path: Path, n_cells: int | None = None) -> np.ndarray:
     if path.suffix != ".gz":
         _require_complete(path)
     file = FoamFieldFile(path)
-    k = _components(file)
-    values = np.asarray(file.internal_field, dtype=np.float64)
+    try:
+        k = _components(file)
+        values = np.asarray(file.internal_field, dtype=np.float64)
+    except FoamFileDecodeError as error:  # a binary file cut while it was written (the ASCII check cannot see it)
+        line = str(error).splitlines()[0]
+        raise FluidOutputError(f"{path}: incomplete or not a field file ({line}): cut while it was written?") from None
     if values.ndim == (0 if k == 1 else 1):  # uniform
         if n_cells is None:
             root = path.parent.parent

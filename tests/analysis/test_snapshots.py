@@ -7,6 +7,7 @@ No X server is used: the tests run with DISPLAY removed, and VTK must not try X.
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 from typing import NamedTuple
 
@@ -122,6 +123,24 @@ def test_frame_without_cfd_time_gets_no_fluid(cavity: CavityCase) -> None:
     t0, t1 = (t.time for t in foam_fields.foam_times(foam_fields.cfd_dir(case))[1:3])
     planes = snapshots.fluid_at(case, scene, [t0, (t0 + t1) / 2])
     assert planes[0] is not None and planes[1] is None
+
+
+def test_a_last_cfd_time_cut_while_written_gets_no_fluid(cavity: CavityCase, tmp_path: Path) -> None:
+    """A run killed while it wrote its last U (cfdemSolverPiso writes in place): the snapshot there has no fluid
+    and the note says why; the times before keep theirs. Without on_torn the cut file is an error."""
+    case = tmp_path / "cut"
+    shutil.copytree(cavity.case, case)
+    cfd = foam_fields.cfd_dir(case)
+    written = foam_fields.foam_times(cfd, "U")
+    u_file = (cfd / "processor0" if written[-1].decomposed else cfd) / written[-1].name / "U"
+    u_file.write_bytes(u_file.read_bytes()[: u_file.stat().st_size // 2])
+    times = [written[1].time, written[-1].time]
+    notes: list[str] = []
+    planes = snapshots.fluid_at(case, cavity.scene, times, notes.append)
+    assert planes[0] is not None and planes[1] is None
+    assert len(notes) == 1 and f"incomplete CFD time {written[-1].name}" in notes[0]
+    with pytest.raises(foam_fields.FluidOutputError, match="incomplete"):
+        snapshots.fluid_at(case, cavity.scene, times)
 
 
 def test_arrows_are_drawn_without_x(cavity: CavityCase, tmp_path: Path, capfd: pytest.CaptureFixture) -> None:
