@@ -385,7 +385,7 @@ def _extents(shape, d):
     return shape[2], shape[0], shape[1]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _limiter(Fj, j, delta, inner, periodic, nf, a, b):
     """F (U_f^limitedLinear - U_f^upwind) on face j of line (a, b): 0.5 psi(r) (U_down - U_up) F, r = upstream
     jump / jump (the jump across face j at delta[j + 1, a, b])."""
@@ -398,7 +398,7 @@ def _limiter(Fj, j, delta, inner, periodic, nf, a, b):
     return inner[j] * Fj * (0.5 * _limited_linear(ratio) * sg * dj)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _assemble_row(d, i, a, b, jl, jr, face_lo, face_hi, T, diag, lower, upper, rhs, delta, inner, periodic, scheme, h):
     """Row i of line (a, b) of `add_direction` from its lower and upper CV faces, each (F, gamma, ghost, boundary)."""
     FL, GL, gL, bL = face_lo
@@ -428,10 +428,11 @@ def _assemble_row(d, i, a, b, jl, jr, face_lo, face_hi, T, diag, lower, upper, r
     rhs[_at(d, i, a, b)] += r
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _jumps(d, u, j, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi, out):
     """out[a, b] = the jump of u across CV face j of every line (a, b): u_j - u_(j-1), wrapped if periodic; on a
     box face the wall/inlet value (ghost) or, at an outlet, zero gradient beyond; 0 on the end faces of d = c."""
+    numba.literally(d)  # compiled per axis: its branches fold
     m, A, B = _extents(u.shape, d)
     if periodic or 0 < j < m:
         above, below = j % m, (j - 1) % m
@@ -448,11 +449,12 @@ def _jumps(d, u, j, periodic, kind_lo, kind_hi, ghost_lo, ghost_hi, out):
                 out[a, b] = -u[_at(d, m - 1, a, b)] if kind_hi == OUTLET else ghost_hi - u[_at(d, m - 1, a, b)]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _add_direction(
     d, F, gamma, T, u, diag, lower, upper, rhs, periodic, first, last, kind_lo, kind_hi, ghost_lo, ghost_hi, scheme, h
 ):
-    """`add_direction` along the axis d (a constant where it is inlined, so that its branches fold)."""
+    """`add_direction` along the axis d, compiled per axis (d a literal: its branches fold)."""
+    numba.literally(d)
     m, A, B = _extents(u.shape, d)
     if periodic and m == 1:
         return  # a single cell across a periodic axis: no flux
@@ -531,7 +533,7 @@ def add_direction(
     ``sum_f gamma_f (u - U_nb)`` of ``-laplacian(voidfraction nuEff, U)``; ``(T_hi - T_lo)/h`` of
     ``div(voidfraction nuEff dev2(T(grad U)))`` to the right-hand side.
 
-    One copy of the assembly per axis, each with its d a constant: every array is indexed in its own C
+    One compilation of the assembly per axis, each with its d a constant: every array is indexed in its own C
     layout (views with d first would be strided, which numba cannot vectorise).
     """
     if d == 0:
