@@ -146,7 +146,8 @@ def _face_inputs(grid, faces, cells, alpha, alpha_old, same_old, ksl, us, f_expl
         drag, source = faces.drag[c], faces.source[c]
         kernels.cells_to_faces(ksl, c, per[c], drag)
         drag /= options.rho
-        # the mean of the two cells' Ksl Us: what the grains of the cells give (piso.PisoSolver's docstring)
+        # the mean of the two cells' Ksl Us, so that the faces receive what the grains of the cells give (the product
+        # of the two means would drop (Ksl_a - Ksl_b)(Us_a - Us_b)/4 at every face where both jump)
         np.multiply(ksl, us[:, :, :, c], cells.ksl_us)
         kernels.cells_to_faces(cells.ksl_us, c, per[c], source)
         source /= options.rho
@@ -161,7 +162,13 @@ def _face_inputs(grid, faces, cells, alpha, alpha_old, same_old, ksl, us, f_expl
 
 @numba.njit(cache=True)
 def _cv_terms(c, d, grid, faces, cells, momentum, alpha, options):
-    """(F, gamma, T) on the CV faces of component c along d (`piso.PisoSolver`'s docstring of the terms)."""
+    """(F, gamma, T) on the CV faces of component c along d (the layout of `kernels.add_direction`).
+
+    F: superficial flux eps U^n [m/s] (the mean of the two c-faces for d = c; interpolated along c from the
+    d-faces otherwise); gamma = e nu / h^2 with e = `alpha`, the viscous term's voidfraction (eps under model A,
+    1 under B; of the cell for d = c, of the cell edge otherwise); T = nu e (dU_d/dx_c - 2/3 delta_cd div U^n)
+    [m/s^2], the stress of ``dev2(T(grad U))`` (0 without the transpose term).
+    """
     F, gamma, T = momentum.F[c][d], momentum.gamma[c][d], momentum.T[c][d]
     per, h, nu = grid.periodic, grid.h, grid.nu
     scale = nu / h**2
