@@ -72,7 +72,7 @@ def _wait(process: subprocess.Popen[str]) -> tuple[int, float]:
 MIN_FREE_BYTES = 1 << 20
 
 #: Seconds between two looks at the free space while a command runs.
-DISK_CHECK_INTERVAL = 0.5
+DISK_CHECK_INTERVAL = 0.1
 
 
 @dataclass

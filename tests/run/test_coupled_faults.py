@@ -144,7 +144,8 @@ def test_killed_at_random_moments_resumes_from_its_last_whole_write(
     case = copy(packed, tmp_path / "killed")
     rng = random.Random(20261218)
     for attempt in range(3):
-        killed_after_a_write(case, rng.uniform(0.0, 1.5), resume=attempt > 0, engine=engine)
+        # within a few writes of the last one: a fast machine runs the whole case in a few seconds
+        killed_after_a_write(case, rng.uniform(0.0, 0.3), resume=attempt > 0, engine=engine)
         assert_resumable_and_readable(case, engine)
     series = finish(case, engine)
     assert [float(name) for name in write_times(case)] == pytest.approx(series["t"].iloc[1:].tolist())  # each once

@@ -140,7 +140,7 @@ def test_killed_at_random_moments_loses_no_complete_frame_and_resumes(packed: Pa
     there is something to resume): after each, `collapse analyze` reads every complete frame, no whole frame is
     lost (those after the restart a run resumed from were moved to archive/ before it wrote them again), and a
     complete restart is found; the last resume finishes the run with every frame."""
-    case = long_case(packed, tmp_path / "killed")
+    case = long_case(packed, tmp_path / "killed", end_time=1.0)  # long enough for 3 kills on a fast machine
     rng = random.Random(20261217)
     dt = long_scene().dt
     kills = 0
@@ -156,7 +156,7 @@ def test_killed_at_random_moments_loses_no_complete_frame_and_resumes(packed: Pa
             and (latest_restart(case) is None or len(list((case / "logs").glob("release*.log"))) == len(logs))
         ):
             time.sleep(0.05)  # until LIGGGHTS runs (the first time: until there is something to resume)
-        time.sleep(rng.uniform(0.0, 3.0))
+        time.sleep(rng.uniform(0.0, 2.0))
         if process.poll() is not None:  # it finished before the kill
             break
         kill(process)
@@ -173,7 +173,7 @@ def test_killed_at_random_moments_loses_no_complete_frame_and_resumes(packed: Pa
     if json.loads((case / "manifest.json").read_text())["status"] != "finished":
         final = collapse("run", str(case), "--resume")
         assert final.returncode == 0, final.stderr
-    assert [frame.step for frame in read_frames(case / DUMP_DIR)] == final_steps(long_scene())
+    assert [frame.step for frame in read_frames(case / DUMP_DIR)] == final_steps(long_scene(1.0))
     assert json.loads((case / "manifest.json").read_text())["status"] == "finished"
 
 
