@@ -71,9 +71,8 @@ def _kept_records(case: Path, scene: Scene, before: dict[str, Any], archive: Pat
     packing's record stay the case's: the run still says how its column was packed (grains, phi) and what all of
     it cost. A search's packing that was not accepted is not kept (the search starts again)."""
     commands = before.get("commands", [])
-    mesh = [c for c in commands if c.get("name") in ("blockMesh", "checkMesh")]
-    if not (CasePaths(case).cfd / "constant/polyMesh/points").exists():
-        mesh = []
+    kept_mesh = (CasePaths(case).cfd / "constant/polyMesh/points").exists()
+    mesh = [c for c in commands if c.get("name") in ("blockMesh", "checkMesh")] if kept_mesh else []
     _restore_logs(case, mesh, archive)
     packing = [c for c in commands if c.get("name") == "packing"]
     restored = _restore_logs(case, packing, archive)

@@ -133,10 +133,10 @@ def apply_boundary_values(uf, grid):
 
 
 @numba.njit(cache=True)
-def _face_inputs(grid, faces, cells, alpha, alpha_old, same_old, ksl, us, f_expl, has_f_expl, options):
-    """eps, eps_old, Ksl/rho, the explicit source, the old flux and the viscous alpha on each component's faces."""
+def _face_inputs(grid, faces, cells, alpha, alpha_old, same_old, ksl, us, f_expl, has_f_expl, viscous_alpha, options):
+    """eps, eps_old, Ksl/rho, the explicit source, the old flux and `viscous_alpha` (the viscous term's voidfraction)
+    on each component's faces."""
     per = grid.periodic
-    viscous_alpha = alpha if options.model_a else cells.ones
     for c in range(3):
         face_alpha(alpha, c, grid, faces.eps[c])
         if same_old:
@@ -214,7 +214,7 @@ def momentum_predictor(
     """
     per, dt = grid.periodic, grid.dt
     viscous_alpha = alpha if options.model_a else cells.ones
-    _face_inputs(grid, faces, cells, alpha, alpha_old, same_old, ksl, us, f_expl, has_f_expl, options)
+    _face_inputs(grid, faces, cells, alpha, alpha_old, same_old, ksl, us, f_expl, has_f_expl, viscous_alpha, options)
     if options.transpose:  # div U^n per cell (times h)
         divergence = cells.divergence
         kernels.differences(faces.uf[0], 0, per[0], True, divergence)
