@@ -18,6 +18,14 @@ b <= 1.0, speed-up at np = 2 >= 1.7. The packings are shortened (the pour's sett
 SETTLE_STEPS; a full h_i = 30 packing is ~0.6 M steps of 11 k grains) and the fill trimmed at h_i as
 usual, so the column is looser than a production packing; the grain count is the one released.
 
+A short run's DEM script would write its THERMO_LINES thermo lines (each with the time-step check) and
+RESTARTS restart files within the few steps it runs (a restart every 33 DEM steps at 100 CFD steps, ~4 ms
+each for the coupled run's 11 k grains, whose restart carries the coupling fixes' per-atom arrays): both
+cases' scripts get the thermo, check, dump and restart intervals of the full-length run instead
+(`full_run_output`). The coupler's own writes at its write times (OpenFOAM fields and a checkpoint, two in a
+short run, one per ~700 coupling steps in a full one) are its 'output' part, left out of the ratio to DEM
+only.
+
     OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_coupler.py [cfd_steps] [resolutions...] [--serial]
 
 (--serial: no 2-rank runs, e.g. for a baseline of an older version put first on PYTHONPATH.)
@@ -83,14 +91,37 @@ def dem_ms(case: Path, cfd_steps: int) -> float:
     return 1e3 * loop / cfd_steps
 
 
+#: The DEM script's per-run output intervals (`render.THERMO_LINES`, `render.RESTARTS`, the frames): the
+#: thermo line, the time-step check printed in it, the frame dumps, the restart files.
+OUTPUT_INTERVALS = (r"^(thermo\s+)(\d+)", r"(check/timestep/gran\s+)(\d+)", r"^(dump\s+frames\s+all\s+custom\s+)(\d+)",
+                    r"^(restart\s+)(\d+)")  # fmt: skip
+
+
+def full_run_output(short: Path, full: Path) -> None:
+    """The DEM script of case `short` with the output intervals of case `full`'s, the same scene at full length."""
+    script, reference = short / "DEM/in.liggghts_run", (full / "DEM/in.liggghts_run").read_text()
+    text = script.read_text()
+    for pattern in OUTPUT_INTERVALS:
+        interval = re.search(pattern, reference, re.M).group(2)
+        text, n = re.subn(pattern, rf"\g<1>{interval}", text, flags=re.M)
+        if n != 1:
+            raise SystemExit(f"{script}: {n} matches of {pattern!r}")
+    script.write_text(text)
+
+
 def cases(resolution: int, cfd_steps: int, root: Path) -> tuple[Path, Path, int, int]:
-    """Coupled and dry case folders sharing one (shortened) packing; grains and cells."""
-    scene = presets.preset("inertial", "M", resolution)
-    ctx = cfd_plan(scene)
-    scene = scene.replace(numerics={"end_time": cfd_steps * ctx.dt, "n_frames": 2})
+    """Coupled and dry case folders sharing one (shortened) packing, with a full run's DEM output intervals;
+    grains and cells."""
+    full = presets.preset("inertial", "M", resolution)
+    ctx = cfd_plan(full)
+    scene = full.replace(numerics={"end_time": cfd_steps * ctx.dt, "n_frames": 2})
     coupled, dry = root / f"IM-r{resolution}", root / f"IM-r{resolution}-dry"
     render_case(scene, coupled)
     render_case(scene.replace(name=f"{scene.name}-dry", fluid=None), dry)
+    for short, full_scene in ((coupled, full), (dry, full.replace(fluid=None))):
+        render_case(full_scene, root / "full")
+        full_run_output(short, root / "full")
+        shutil.rmtree(root / "full")
     shortened = ["-var", "n_settle", str(SETTLE_STEPS), "-var", "n_relax", str(RELAX_STEPS)]
     packing = subprocess.run(
         ["liggghts", "-in", "in.liggghts_init", *shortened],
@@ -137,14 +168,17 @@ def main() -> None:
         ]
     print(f"{os.cpu_count()} cores; load average {load_before[0]:.1f} before, {os.getloadavg()[0]:.1f} after")
     print(f"{cfd_steps} CFD steps per run (h_i >= {LARGE} d_p: {min(cfd_steps, LARGE_STEPS)}), 10 DEM steps each")
-    print("one rank, ms per coupling step (sequential: the fluid step, then the DEM; overlap: side by side):")
+    print(
+        "one rank, ms per coupling step (sequential: the fluid step, then the DEM; overlap: side by side); "
+        "ratio = (coupled - output) / DEM-only:"
+    )
     head = " ".join(f"{p:>9}" for p in PARTS)
     columns = f"{'h_i/d_p':>7} {'grains':>6} {'cells':>6} {'DEM-only':>9} {'order':>10} {'coupled':>9} {'ratio':>6}"
     print(f"{columns} | {head}")
     for r in rows:
         for order, s in (("sequential", r["sequential"]), ("overlap", r["split"])):
             parts = " ".join(f"{s.get(p, 0.0):9.3f}" for p in PARTS)
-            ratio = s["total"] / r["dem_only"]
+            ratio = (s["total"] - s.get("output", 0.0)) / r["dem_only"]
             print(
                 f"{r['resolution']:7d} {r['grains']:6d} {r['cells']:6d} {r['dem_only']:9.3f} {order:>10} "
                 f"{s['total']:9.3f} {ratio:6.2f} | {parts}"
