@@ -13,7 +13,6 @@ import pytest
 
 from cfdem_collapse.study.convergence import analyze, extrapolate, groups, resolution_within
 from cfdem_collapse.study.folder import SPEC
-from cfdem_collapse.study.spec import find_spec
 
 RESOLUTIONS = [10.0, 14.0, 20.0, 30.0, 40.0, 50.0]
 COMMITTED = Path(__file__).resolve().parents[2] / "studies/results/accuracy_cost_free-fall/study.csv"
@@ -78,11 +77,29 @@ def test_the_committed_dry_study_is_not_converged_at_j19s_setting(tmp_path: Path
     assert (tmp_path / "figures/convergence.png").stat().st_size > 10_000
 
 
+#: A study that continues accuracy_cost_free-fall's members at J19's E to 40 and 50 d_p on two ranks.
+CONTINUING = """name = "continuing"
+description = "accuracy_cost_free-fall at J19's E, continued to finer resolutions"
+continues = "accuracy_cost_free-fall"
+
+[base]
+regime = "free-fall"
+size = "M"
+
+[set]
+particles.youngs_modulus = 2.5e8
+numerics.n_procs = 2
+
+[axes]
+resolution = [40, 50]
+"""
+
+
 def test_a_continuing_study_takes_the_members_that_are_its_own_scenes(tmp_path: Path) -> None:
-    """convergence_free-fall continues accuracy_cost_free-fall: of its 12 members only the four at J19's E are
-    convergence_free-fall's scene at their resolution (run on one rank, not two); they form its group even
+    """A study that continues accuracy_cost_free-fall: of that study's 12 members only the four at J19's E are
+    the continuing study's scene at their resolution (run on one rank, not two); they form its group even
     before any of its own members has finished."""
-    shutil.copy(find_spec("convergence_free-fall"), tmp_path / SPEC)
+    (tmp_path / SPEC).write_text(CONTINUING)
     own = pd.DataFrame({"id": ["FM-r40", "FM-r50"], "resolution": [40, 50], "state": ["running", "pending"]})
     for quantity in ("runout", "t_95", "t_arrest"):
         own[quantity] = np.nan
