@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
@@ -48,12 +48,15 @@ from cfdem_collapse.scene.definition import ModelType
 from cfdem_collapse.scene.scaling import G
 
 __all__ = [
+    "DIVIDED_TABLES",
     "GROWTH",
     "Exchange",
+    "MarkerTables",
     "deposit_solid",
     "drag_and_deposit",
     "finish_cell_fields",
     "marker_cells",
+    "marker_tables",
     "voidfraction_of",
 ]
 
@@ -61,8 +64,47 @@ __all__ = [
 GROWTH = 1.25
 
 
-#: How far the marker points reach from a particle's centre along each axis, in radii.
-_REACH = np.abs(DIVIDED_POINTS).max(axis=0)
+class MarkerTables(NamedTuple):
+    """The marker points of a unit sphere (`models.DIVIDED_POINTS`) as `marker_cells` reads them."""
+
+    points: np.ndarray  #: (m, 3) the points
+    reach: np.ndarray  #: (3,) how far they reach from the centre along each axis, in radii
+    levels: np.ndarray  #: (3, m) the distinct coordinates along each axis, ascending (the first n_levels[a] of row a)
+    n_levels: np.ndarray  #: (3,) how many distinct coordinates each axis has
+    #: (3, m + 1): beyond[a, t] has bit j set where point j's coordinate along a is at least levels[a, t]
+    #: (0 from t = n_levels[a] on)
+    beyond: np.ndarray
+    every: int  #: the bits of all m points
+
+
+def marker_tables(points: np.ndarray) -> MarkerTables:
+    """`MarkerTables` of marker points (m, 3) in units of the radius (m <= 32: a bit per point)."""
+    m = len(points)
+    if m > 32:
+        raise ValueError(f"{m} marker points: at most 32 (one bit each)")
+    levels, n_levels = np.empty((3, m)), np.empty(3, np.int64)
+    beyond = np.zeros((3, m + 1), np.int64)
+    for a in range(3):
+        distinct, rank = np.unique(points[:, a], return_inverse=True)
+        n_levels[a] = len(distinct)
+        levels[a] = np.concatenate([distinct, np.full(m - len(distinct), distinct[-1])])
+        for t in range(len(distinct)):
+            beyond[a, t] = sum(1 << j for j in range(m) if rank[j] >= t)
+    return MarkerTables(points, np.abs(points).max(axis=0), levels, n_levels, beyond, 2**m - 1)
+
+
+@numba.njit(cache=True, inline="always")
+def _popcount(bits):
+    """The number of set bits of 0 <= bits < 2^32 (the parallel bit count; LLVM compiles it to one instruction
+    where the CPU has one)."""
+    bits = bits - ((bits >> 1) & 0x55555555)
+    bits = (bits & 0x33333333) + ((bits >> 2) & 0x33333333)
+    bits = (bits + (bits >> 4)) & 0x0F0F0F0F
+    return ((bits * 0x01010101) & 0xFFFFFFFF) >> 24
+
+
+#: The divided voidfraction's 29 marker points.
+DIVIDED_TABLES = marker_tables(DIVIDED_POINTS)
 
 
 @numba.njit(cache=True, inline="always")
@@ -71,21 +113,40 @@ def _cell_index(p, inv_h):
     return np.int64(math.floor(p * inv_h))
 
 
+@numba.njit(cache=True, inline="always")
+def _first_across(x, r, inv_h, lo, levels, n):
+    """The first of the n ascending levels v whose point x + r v lies beyond cell layer lo (n if none).
+
+    The layer of x + r v, ``floor((x + r v) / h)``, does not decrease with v (each rounded operation keeps the
+    order of its operands), so the points of a particle that spans two layers change layer once along each axis:
+    a bisection finds where, with the same floors the points themselves would give."""
+    first, last = 0, n
+    while first < last:
+        mid = (first + last) // 2
+        if _cell_index(x + r * levels[mid], inv_h) > lo:
+            last = mid
+        else:
+            first = mid + 1
+    return first
+
+
 @numba.njit(cache=True, error_model="numpy")
-def marker_cells(x, radius, pts, reach, nx, ny, nz, h, uniq, count, n_cells, centre):
-    """Per particle i: the distinct cells of its marker points, uniq[i, :k], the points in each, count[i, :k],
-    and k = n_cells[i]; its centre cell, centre[i].
+def marker_cells(x, radius, tables, nx, ny, nz, h, uniq, count, n_cells, centre):
+    """Per particle i: the distinct cells of its marker points (`MarkerTables`), uniq[i, :k], the points in each,
+    count[i, :k], and k = n_cells[i]; its centre cell, centre[i].
 
     The cells are those of `models.divided_marker_cells` (the same floor of each coordinate): a point outside
     the mesh in x or y is lumped into the centre cell, a particle whose centre is outside has centre -1 and
-    k = 0; z wraps (periodic). A particle's bounding box (centre +- radius x `reach`) spans at most two cell
-    layers along an axis when it is smaller than a cell: a point then needs the floor only along the axes its
-    box crosses, and its cell is one of at most 8, counted by its offset from the box's lowest corner."""
+    k = 0; z wraps (periodic). A particle's bounding box (centre +- radius x reach) spans at most two cell
+    layers along an axis when it is smaller than a cell: a point's cell is then one of at most 8, counted by its
+    offset from the box's lowest corner: along each axis the box crosses, the points beyond the first layer are
+    those whose coordinate is at least the first level across it (`_first_across`), a set of bits
+    (`MarkerTables.beyond`), and the points of a corner are counted from the three axes' sets."""
+    pts, reach, levels, n_levels, beyond, every = tables
     n, m = uniq.shape[0], pts.shape[0]
     inv_h = 1.0 / h
     lo = np.empty(3, np.int64)
-    crosses = np.empty(3, np.bool_)
-    tally = np.empty(8, np.int64)
+    upper = np.empty(3, np.int64)  # the points beyond the lowest layer along each axis, a bit each
     for i in range(n):
         r = radius[i]
         ix, iy = _cell_index(x[i, 0], inv_h), _cell_index(x[i, 1], inv_h)
@@ -99,19 +160,16 @@ def marker_cells(x, radius, pts, reach, nx, ny, nz, h, uniq, count, n_cells, cen
         for a in range(3):
             lo[a] = _cell_index(x[i, a] - r * reach[a], inv_h)
             span = _cell_index(x[i, a] + r * reach[a], inv_h) - lo[a]
-            crosses[a] = span > 0
+            upper[a] = beyond[a, _first_across(x[i, a], r, inv_h, lo[a], levels[a], n_levels[a])] if span > 0 else 0
             narrow = narrow and span <= 1
         if narrow:
-            tally[:] = 0
-            for j in range(m):
-                code = 0
-                for a in range(3):
-                    if crosses[a]:
-                        code += (_cell_index(x[i, a] + r * pts[j, a], inv_h) - lo[a]) << a
-                tally[code] += 1
             k = 0
             for code in range(8):
-                if tally[code] == 0:
+                bits = every
+                for a in range(3):
+                    bits &= upper[a] if code & (1 << a) else ~upper[a]
+                points_in = _popcount(bits)
+                if points_in == 0:
                     continue
                 px, py = lo[0] + (code & 1), lo[1] + ((code >> 1) & 1)
                 pz = (lo[2] + ((code >> 2) & 1)) % nz
@@ -122,7 +180,7 @@ def marker_cells(x, radius, pts, reach, nx, ny, nz, h, uniq, count, n_cells, cen
                 if q == k:
                     uniq[i, k], count[i, k] = c, 0
                     k += 1
-                count[i, q] += tally[code]
+                count[i, q] += points_in
             n_cells[i] = k
             continue
         k = 0
@@ -306,8 +364,8 @@ class Exchange:
         weight = 1.0 / len(DIVIDED_POINTS)
         uniq, count, n_cells, centre = self._scratch(len(atoms.radius))
         marker_cells(
-            atoms.x, atoms.radius, DIVIDED_POINTS, _REACH, mesh.nx, mesh.ny, mesh.nz, float(mesh.h),
-            uniq, count, n_cells, centre,
+            atoms.x, atoms.radius, DIVIDED_TABLES, mesh.nx, mesh.ny, mesh.nz, float(mesh.h), uniq, count, n_cells,
+            centre,
         )  # fmt: skip
         deposit_solid(uniq, count, n_cells, atoms.radius, weight, self.solid)
         self._sum_over_ranks(self.solid)

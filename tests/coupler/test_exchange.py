@@ -9,7 +9,7 @@ import pytest
 
 from cfdem_collapse.coupler import models
 from cfdem_collapse.coupler.dem_library import AtomViews
-from cfdem_collapse.coupler.exchange import Exchange
+from cfdem_collapse.coupler.exchange import DIVIDED_TABLES, Exchange, marker_cells
 from cfdem_collapse.coupler.models import BoxMesh
 from cfdem_collapse.coupler.settings import CouplingSettings
 from cfdem_collapse.scene.scaling import G
@@ -91,3 +91,33 @@ def test_exchange_keeps_the_previous_voidfraction_and_grows_its_scratch() -> Non
     solid = np.sum((1 - exchange.eps) * MESH.cell_volume)
     inside = models.divided(second.x, second.radius, MESH).centre >= 0
     assert solid == pytest.approx(np.sum(4 / 3 * np.pi * second.radius[inside] ** 3), rel=1e-12)
+
+
+@pytest.mark.parametrize("diameter_over_h", [0.33, 0.9, 1.6])
+def test_marker_cells_are_the_cells_of_each_point(diameter_over_h: float) -> None:
+    """The cells and point counts `marker_cells` finds (the points beyond a face found by bisection, the counts from
+    bit sets) are those of each marker point's own floor (`models.divided_marker_cells`), also for grains whose
+    centre or bounding box lies on a cell face or one rounding step either side of it."""
+    rng = np.random.default_rng(3)
+    n, h = 3000, MESH.h
+    d = diameter_over_h * h
+    x = rng.uniform([-d, 0.0, -h], [MESH.nx * h + d, MESH.ny * h, (MESH.nz + 1) * h], (n, 3))
+    faces = rng.integers(0, MESH.ny, (n // 2, 3)) * h  # half of them on a face, or on a face +- d/2
+    x[: n // 2] = faces + rng.choice([0.0, 0.5 * d, -0.5 * d], (n // 2, 3))
+    x[: n // 2 : 3] = np.nextafter(x[: n // 2 : 3], np.inf)
+    x[1 : n // 2 : 3] = np.nextafter(x[1 : n // 2 : 3], -np.inf)
+    radius = 0.5 * d * rng.uniform(0.9, 1.1, n)
+    expected, centre_expected = models.divided_cells(x, radius, MESH)
+
+    m = len(models.DIVIDED_POINTS)
+    uniq, count = np.full((n, m), -1, np.int64), np.zeros((n, m), np.int64)
+    n_cells, centre = np.empty(n, np.int64), np.empty(n, np.int64)
+    marker_cells(x, radius, DIVIDED_TABLES, MESH.nx, MESH.ny, MESH.nz, h, uniq, count, n_cells, centre)
+    assert np.array_equal(centre, centre_expected)
+    for i in range(n):
+        if centre[i] < 0:
+            assert n_cells[i] == 0
+            continue
+        cells, points = np.unique(expected[i], return_counts=True)
+        found = dict(zip(uniq[i, : n_cells[i]], count[i, : n_cells[i]], strict=True))
+        assert found == dict(zip(cells, points, strict=True)), i
