@@ -32,6 +32,7 @@ __all__ = [
     "DUMP_DIR",
     "DUMP_PATTERN",
     "FIGURES",
+    "GATE_MESH",
     "LOCK",
     "LOGS",
     "MANIFEST",
@@ -68,6 +69,8 @@ CFDEM_CHECKPOINT = RESTART_DIR / "liggghts.restartCFDEM"
 #: Release-run restarts: RESTART_DIR / run.<step>.restart.
 RESTART_PATTERN = "run.*.restart"
 DUMP_PATTERN = "dump.*.liggghts"
+#: The plate of a gate lifted at the release (`Column.gate_speed`), an STL file.
+GATE_MESH = DEM / "gate.stl"
 POST = Path("post")
 FIGURES = Path("figures")
 ARCHIVE = Path("archive")

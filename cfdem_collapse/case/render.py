@@ -133,6 +133,12 @@ class DemPlan:
     coupled: bool
     coupling_interval: int | None
     dem_force_fix: str | None
+    #: the gate lifted along +y at gate_speed [m/s] for the release's first gate_lift_steps, then removed
+    #: (`Column.gate_speed`; None: removed at once); the plate covers y in [0, gate_height]
+    gate_speed: float | None
+    gate_lift_steps: int | None
+    gate_height: float
+    gate_file: str  #: the plate's STL file, relative to DEM/
     # physical constants and LIGGGHTS settings the templates take from the code
     g: float
     skin: float
@@ -188,6 +194,10 @@ def dem_plan(scene: Scene) -> DemPlan:
     settle_time = SETTLE_FALL_TIMES * t_free_fall(fill_height, p.rho_p, 0.0)
     n_steps = scene.n_steps
     cfd = cfd_plan(scene) if select_physics(scene).fluid else None
+    # the plate covers the column and a grain above it, inside the box wherever it is while it is lifted
+    gate_height = min(d_b + scene.h_i + p.d_p, 0.5 * height)
+    lift = scene.column.gate_speed
+    gate_speed = None if lift is None else lift * math.sqrt(scaling.G * scene.h_i)
     return DemPlan(
         seeds=tuple(_primes_above(10000 + 97 * scene.numerics.seed % 900000, len(classes) + 2)),
         d_p=p.d_p,
@@ -228,6 +238,10 @@ def dem_plan(scene: Scene) -> DemPlan:
         coupled=cfd is not None,
         coupling_interval=cfd.coupling_interval if cfd else None,
         dem_force_fix=cfd.dem_force_fix if cfd else None,
+        gate_speed=gate_speed,
+        gate_lift_steps=None if gate_speed is None else math.ceil(gate_height / gate_speed / scene.dt),
+        gate_height=gate_height,
+        gate_file=paths.from_dem(paths.GATE_MESH),
         g=scaling.G,
         skin=NEIGHBOR_SKIN * p.d_p,
         e_range=LIGGGHTS_E_RANGE,
@@ -253,6 +267,8 @@ def case_files(scene: Scene, case: Path) -> dict[Path, str]:
     files = {case_paths.scene: scene.to_toml()}
     for name in ("in.liggghts_init", "in.liggghts_run"):
         files[case_paths.dem / name] = render(f"DEM/{name}.j2", variables)
+    if scene.column.gate_speed is not None:
+        files[case / paths.GATE_MESH] = render("DEM/gate.stl.j2", variables)
     files.update(cfd_files(scene, case))
     return files
 

@@ -82,6 +82,16 @@ class Column:
         source="scene/packing.py",
         invalid=0.1,
     )
+    gate_speed: float | None = described(
+        None,
+        unit="sqrt(g h_i)",
+        meaning="speed at which the gate (a plate at x = l_i over the column's height) is lifted along +y at the "
+        "release, until its lower edge has cleared the column; none: the gate is removed at once (J19). A dry "
+        "scene's only: the fluid of a coupled run has no moving wall",
+        limits="> 0; a scene without fluid",
+        source="J19 sec. 3.1 (removed at once); Rondon et al. 2011 (a gate lifted by hand)",
+        invalid=0.0,
+    )
 
     @property
     def aspect_ratio(self) -> float:
@@ -649,6 +659,13 @@ def validate(scene: Scene) -> None:
     _require(p.restitution <= 1, "particles.restitution", p.restitution, "must be in (0, 1]")
     if scene.fluid is not None:
         fluid = scene.fluid
+        _require(
+            c.gate_speed is None,
+            "column.gate_speed",
+            c.gate_speed,
+            "must be left out in a scene with a fluid (the coupled fluid has no moving wall; the gate is removed at "
+            "once)",
+        )
         _require(fluid.rho_f > 0, "fluid.rho_f", fluid.rho_f, "must be > 0")
         _require(fluid.mu_f > 0, "fluid.mu_f", fluid.mu_f, "must be > 0 for a scene with a fluid")
         _require(
