@@ -11,7 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from cfdem_collapse.analysis.series import grains
-from cfdem_collapse.case.paths import DUMP_DIR, GATE_MESH, PACKING, RESTART_DIR, CasePaths, output_step
+from cfdem_collapse.case.paths import DUMP_DIR, GATE_MESH, PACKING, RESTART_DIR, CasePaths, from_dem, output_step
 from cfdem_collapse.case.render import dem_plan, render_case
 from cfdem_collapse.cli import app
 from cfdem_collapse.errors import SceneError
@@ -102,16 +102,13 @@ def test_a_run_resumed_while_the_gate_rises_starts_it_where_it_was(runs: tuple[P
     restart = restarts[-1]
     copy = tmp_path / "resumed"
     shutil.copytree(lifted / "DEM", copy, ignore=shutil.ignore_patterns("dumps", "restart"))
-    (copy / RESTART_DIR.relative_to("DEM")).mkdir(parents=True)
-    shutil.copy(restart, copy / RESTART_DIR.relative_to("DEM") / restart.name)
-    run = subprocess.run(
-        ["liggghts", "-in", "in.liggghts_run", "-var", "restart_file", str(RESTART_DIR.relative_to("DEM") / restart.name)],
-        cwd=copy,
-        capture_output=True,
-        text=True,
-    )
+    start = Path(from_dem(RESTART_DIR)) / restart.name
+    (copy / start.parent).mkdir(parents=True)
+    shutil.copy(restart, copy / start)
+    argv = ["liggghts", "-in", "in.liggghts_run", "-var", "restart_file", str(start)]
+    run = subprocess.run(argv, cwd=copy, capture_output=True, text=True)
     assert run.returncode == 0, run.stdout[-2000:]
-    resumed = {f.step: f for f in read_frames(copy / DUMP_DIR.relative_to("DEM"))}
+    resumed = {f.step: f for f in read_frames(copy / from_dem(DUMP_DIR))}
     original = {f.step: f for f in read_frames(lifted / DUMP_DIR)}
     during = [s for s in sorted(resumed) if output_step(restart) < s < plan.gate_lift_steps]
     assert len(during) >= 3
