@@ -28,6 +28,7 @@ __all__ = [
     "DemPlan",
     "DiameterClass",
     "EXPECTED_PACKING",
+    "GATE_ELEMENT",
     "LIGGGHTS_E_RANGE",
     "NEIGHBOR_SKIN",
     "POUR_EXCESS",
@@ -65,6 +66,10 @@ REST_CHECKS = 40
 #: loses at most 1/RESTARTS of its steps (at h_i = 40 d_p, about 3 min of a 1.5 h release on 2 ranks).
 THERMO_LINES = 200
 RESTARTS = 30
+#: Largest edge of the lifted gate's mesh squares (two triangles each), in units of d_p: LIGGGHTS 3.8 stops with
+#: "assertion failed" (region_neighbor_list_I.h) importing a plate of two triangles taller than ~1.8 times the
+#: periodic width (a 20 d_p column's gate in a 10 d_p width); a plate of small squares imports at every size.
+GATE_ELEMENT = 2.0
 #: Neighbour-list skin in units of d_p (LIGGGHTS `neighbor`): larger than the
 #: largest grain's displacement between two list rebuilds at dt.
 NEIGHBOR_SKIN = 0.3
@@ -138,6 +143,9 @@ class DemPlan:
     gate_speed: float | None
     gate_lift_steps: int | None
     gate_height: float
+    #: the plate in gate_rows (along y) x gate_columns (along z) squares of at most GATE_ELEMENT
+    gate_rows: int
+    gate_columns: int
     gate_file: str  #: the plate's STL file, relative to DEM/
     # physical constants and LIGGGHTS settings the templates take from the code
     g: float
@@ -241,6 +249,8 @@ def dem_plan(scene: Scene) -> DemPlan:
         gate_speed=gate_speed,
         gate_lift_steps=None if gate_speed is None else math.ceil(gate_height / gate_speed / scene.dt),
         gate_height=gate_height,
+        gate_rows=math.ceil(gate_height / (GATE_ELEMENT * p.d_p)),
+        gate_columns=math.ceil(width / (GATE_ELEMENT * p.d_p)),
         gate_file=paths.from_dem(paths.GATE_MESH),
         g=scaling.G,
         skin=NEIGHBOR_SKIN * p.d_p,

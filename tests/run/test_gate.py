@@ -121,6 +121,44 @@ def test_a_run_resumed_while_the_gate_rises_starts_it_where_it_was(runs: tuple[P
         assert abs(mean_x_resumed - mean_x) < 0.05 * scene.particles.d_p, (s, mean_x, mean_x_resumed)
 
 
+#: LIGGGHTS reading a case's gate into its box, nothing else: the materials a mesh wall needs, one step.
+IMPORT = """units si
+atom_style granular
+atom_modify map array sort 0 0.0
+boundary f f p
+newton off
+communicate single vel yes
+region domain block 0.0 {L} 0.0 {H} 0.0 {W} units box
+create_box 1 domain
+fix m1 all property/global youngsModulus peratomtype 2.5e7
+fix m2 all property/global poissonsRatio peratomtype 0.3
+fix m3 all property/global coefficientRestitution peratomtypepair 1 0.5
+fix m4 all property/global coefficientFriction peratomtypepair 1 0.5
+pair_style gran model hertz tangential history
+pair_coeff * *
+timestep 1e-6
+fix gate_mesh all mesh/surface file {gate} type 1
+fix gate all wall/gran model hertz tangential history mesh n_meshes 1 meshes gate_mesh
+run 1
+"""
+
+
+@pytest.mark.parametrize("resolution", [20, 50])
+def test_liggghts_imports_the_gate_of_a_tall_column(resolution: int, tmp_path: Path) -> None:
+    """The plate is a grid of small squares: LIGGGHTS 3.8 fails ("assertion failed") to import a plate of two
+    triangles taller than ~1.8 periodic widths, the gate of a 20 d_p column in the presets' 10 d_p width."""
+    scene = presets.preset("free-fall", "M", resolution).replace(column={"gate_speed": 1.0})
+    render_case(scene, tmp_path / "case")
+    plan = dem_plan(scene)
+    assert plan.gate_height > 1.8 * plan.W
+    script = tmp_path / "in.import"
+    script.write_text(IMPORT.format(L=plan.L, H=plan.H, W=plan.W, gate=tmp_path / "case" / GATE_MESH))
+    run = subprocess.run(["liggghts", "-in", str(script)], cwd=tmp_path, capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout[-2000:]
+    triangles = 2 * plan.gate_rows * plan.gate_columns
+    assert f"mesh gate_mesh containing {triangles} triangle(s) successful" in run.stdout
+
+
 def test_a_scene_with_a_fluid_refuses_a_lifted_gate() -> None:
     """The coupled fluid has no moving wall: the field is named with its value."""
     scene = presets.preset("inertial", "M", 6)
