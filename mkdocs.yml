@@ -75,6 +75,7 @@ nav:
           - drift_base: results/drift_base.md
           - drift_size: results/drift_size.md
           - drift_walls: results/drift_walls.md
+          - drift_gate: results/drift_gate.md
           - drift_seeds: results/drift_seeds.md
           - packing_range: results/packing_range.md
           - packing_targets: results/packing_targets.md
