@@ -89,7 +89,7 @@ class Column:
         "release, until its lower edge has cleared the column; none: the gate is removed at once (J19). A dry "
         "scene's only: the fluid of a coupled run has no moving wall",
         limits="> 0; a scene without fluid",
-        source="J19 sec. 3.1 (removed at once); Rondon et al. 2011 (a gate lifted by hand)",
+        source="J19 sec. 3.1 (the column released at once); a laboratory gate rises at a finite speed",
         invalid=0.0,
     )
 
