@@ -81,6 +81,7 @@ nav:
           - packing_targets: results/packing_targets.md
           - rondon2011: results/rondon2011.md
           - rondon2011_liquid: results/rondon2011_liquid.md
+          - convergence_free-fall: results/convergence_free-fall.md
           - convergence_free-fall_soft: results/convergence_free-fall_soft.md
           - convergence_inertial_soft: results/convergence_inertial_soft.md
   - Benchmarks: benchmarks.md
