@@ -145,7 +145,7 @@ def marker_cells(x, radius, tables, nx, ny, nz, h, uniq, count, n_cells, centre)
     pts, reach, levels, n_levels, beyond, every = tables
     n, m = uniq.shape[0], pts.shape[0]
     inv_h = 1.0 / h
-    lo = np.empty(3, np.int64)
+    lo, span = np.empty(3, np.int64), np.empty(3, np.int64)
     upper = np.empty(3, np.int64)  # the points beyond the lowest layer along each axis, a bit each
     for i in range(n):
         r = radius[i]
@@ -159,10 +159,11 @@ def marker_cells(x, radius, tables, nx, ny, nz, h, uniq, count, n_cells, centre)
         narrow = True
         for a in range(3):
             lo[a] = _cell_index(x[i, a] - r * reach[a], inv_h)
-            span = _cell_index(x[i, a] + r * reach[a], inv_h) - lo[a]
-            upper[a] = beyond[a, _first_across(x[i, a], r, inv_h, lo[a], levels[a], n_levels[a])] if span > 0 else 0
-            narrow = narrow and span <= 1
+            span[a] = _cell_index(x[i, a] + r * reach[a], inv_h) - lo[a]
+            narrow = narrow and span[a] <= 1
         if narrow:
+            for a in range(3):
+                upper[a] = beyond[a, _first_across(x[i, a], r, inv_h, lo[a], levels[a], n_levels[a])] if span[a] else 0
             k = 0
             for code in range(8):
                 bits = every
