@@ -51,7 +51,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 
 
 def _lower_edge(scene: Scene, step: int) -> float:
-    """Height of the lifted gate's lower edge at a release step (0 once it is removed: no gate)."""
+    """Height of the lifted gate's lower edge at a release step while it rises (where it stops afterwards)."""
     plan = dem_plan(scene)
     assert plan.gate_speed is not None and plan.gate_lift_steps is not None
     return plan.gate_speed * min(step, plan.gate_lift_steps) * plan.dt
