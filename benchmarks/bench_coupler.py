@@ -8,8 +8,8 @@ released for the same number of DEM steps:
 Loop times are read from the logs (the coupler's closing 'coupling split' line; LIGGGHTS' 'Loop
 time'), so start-up costs are excluded from both. The coupler's line splits each coupling step into
 DEM (LIGGGHTS' run of couplingInterval steps), exchange (voidfraction, drag, cell sums; 'reduce' is
-its MPI part), fluid fields (u, grad p, div tau at the cells), fluid (FluidSolver.step: momentum,
-pressure, correctors), output, and the Python overhead (the rest of the loop).
+its MPI part), fluid fields (u, grad p, div tau at the cells), broadcast (rank 0 sending them to the other ranks),
+fluid (FluidSolver.step: momentum, pressure, correctors), output, and the Python overhead (the rest of the loop).
 
 At the largest resolution (default h_i = 30 d_p, the paper's) the coupled run is repeated on 2 MPI
 ranks (`--np 2`) with the fluid replicated on both ranks and on rank 0 alone, and the DEM-only run
@@ -57,7 +57,7 @@ COLLAPSE = str(Path(sys.executable).with_name("collapse"))
 SETTLE_STEPS = 60000  # the pour's settling stage, shortened (DEM steps)
 RELAX_STEPS = 5000
 LARGE, LARGE_STEPS = 30, 100  # resolutions >= LARGE run at most LARGE_STEPS CFD steps
-PARTS = ("dem", "exchange", "reduce", "fluid_fields", "fluid", "wait", "output", "overhead")
+PARTS = ("dem", "exchange", "reduce", "fluid_fields", "broadcast", "fluid", "wait", "output", "overhead")
 #: Not a part of the wall time: the loop's CPU time (the largest over the ranks).
 CPU = "cpu"
 

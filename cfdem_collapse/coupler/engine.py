@@ -118,7 +118,10 @@ class StepTimes:
     dem: float = 0.0  #: LIGGGHTS' run of couplingInterval steps
     exchange: float = 0.0  #: voidfraction, drag, cell sums (incl. the MPI sums)
     reduce: float = 0.0  #: the MPI sums of the exchange (part of `exchange`)
-    fluid_fields: float = 0.0  #: u, grad p, div tau at the cells for the exchange (incl. broadcast)
+    fluid_fields: float = 0.0  #: u, grad p, div tau at the cells for the exchange
+    #: rank 0's broadcast of those fields when it alone solves the fluid, on the loop's thread (with the wait of
+    #: the ranks for rank 0's fluid in it)
+    broadcast: float = 0.0
     fluid: float = 0.0  #: FluidSolver.step (momentum, pressure, correctors)
     #: the wait for the fluid after the DEM run, when the two overlap (fluid and fluid_fields then
     #: ran on their own thread, beside `dem`)
@@ -139,6 +142,7 @@ class StepTimes:
             "exchange": self.exchange,
             "reduce": self.reduce,
             "fluid_fields": self.fluid_fields,
+            "broadcast": self.broadcast,
             "fluid": self.fluid,
             "wait": self.wait,
             "output": self.output,
@@ -244,7 +248,7 @@ class Coupler:
         if self.broadcast and self.comm is not None:
             start = time.perf_counter()
             self.comm.Bcast(self.fields, root=0)
-            self.times.fluid_fields += time.perf_counter() - start
+            self.times.broadcast += time.perf_counter() - start
 
     def advance(self, dem: Liggghts, n_dem_steps: int) -> CouplingState:
         """One coupling step: exchange at t_k, fluid t_k -> t_k+1 (beside the DEM with ``overlap``), then

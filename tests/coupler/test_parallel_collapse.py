@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -23,7 +24,7 @@ import pytest
 
 from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.case.render import render_case
-from cfdem_collapse.coupler.engine import OVERLAP_ENV
+from cfdem_collapse.coupler.engine import OVERLAP_ENV, SPLIT_PREFIX
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Scene
 
@@ -72,6 +73,12 @@ def released(packed: Packing, case: Path, n_ranks: int, env: dict[str, str] | No
     return case
 
 
+def split_of(case: Path) -> dict[str, float]:
+    """The coupler's closing split of a case: ms per coupling step of each part."""
+    line = next(x for x in (case / "logs/coupler.log").read_text().splitlines() if x.startswith(SPLIT_PREFIX))
+    return {name: float(value) for name, value in re.findall(r"(\w+)=([-0-9.eE+]+)", line)}
+
+
 def outputs(case: Path) -> dict[str, bytes]:
     """Every LIGGGHTS dump and every written fluid field of a case, by its path in the case."""
     files = [*(case / "DEM/post/dumps").iterdir(), *(case / "CFD").glob("[0-9]*/*")]
@@ -91,6 +98,8 @@ def test_collapse_on_two_ranks_keeps_every_grain_and_follows_one_rank(
     series = {n: pd.read_csv(case / "post/series.csv") for n, case in cases.items()}
     one, two = series[1], series[2]
     assert "ranks=2 fluid=root" in (cases[2] / "logs/coupler.log").read_text()
+    # rank 0 alone solves the fluid and broadcasts its fields, on the loop's thread (not the fluid's)
+    assert split_of(cases[1])["broadcast"] == 0 < split_of(cases[2])["broadcast"]
     assert len(one) == len(two) == 6
     assert two["n_p"].nunique() == 1 and two["n_p"].iloc[0] == one["n_p"].iloc[0]  # every grain kept
     # the column has started to move: the front advanced, the kinetic energy is well above round-off
