@@ -49,9 +49,10 @@ from pathlib import Path
 import numpy as np
 
 from cfdem_collapse.case.cfd import cfd_plan
-from cfdem_collapse.case.render import render_case
+from cfdem_collapse.case.render import dem_plan, render_case
 from cfdem_collapse.coupler.engine import FLUID_PLACEMENT_ENV, OVERLAP_ENV, SPLIT_PREFIX, FluidPlacement
 from cfdem_collapse.scene import presets
+from cfdem_collapse.scene.definition import Scene
 
 COLLAPSE = str(Path(sys.executable).with_name("collapse"))
 SETTLE_STEPS = 60000  # the pour's settling stage, shortened (DEM steps)
@@ -91,18 +92,19 @@ def dem_ms(case: Path, cfd_steps: int) -> float:
     return 1e3 * loop / cfd_steps
 
 
-#: The DEM script's per-run output intervals (`render.THERMO_LINES`, `render.RESTARTS`, the frames): the
-#: thermo line, the time-step check printed in it, the frame dumps, the restart files.
-OUTPUT_INTERVALS = (r"^(thermo\s+)(\d+)", r"(check/timestep/gran\s+)(\d+)", r"^(dump\s+frames\s+all\s+custom\s+)(\d+)",
-                    r"^(restart\s+)(\d+)")  # fmt: skip
-
-
-def full_run_output(short: Path, full: Path) -> None:
-    """The DEM script of case `short` with the output intervals of case `full`'s, the same scene at full length."""
-    script, reference = short / "DEM/in.liggghts_run", (full / "DEM/in.liggghts_run").read_text()
+def full_run_output(short: Path, full: Scene) -> None:
+    """The DEM script of case `short` with the output intervals of the scene `full` (the same at full length): its
+    thermo line and the time-step check printed in it (`render.THERMO_LINES` per run), its frame dumps and its
+    restart files (`render.RESTARTS`)."""
+    plan = dem_plan(full)
+    script = short / "DEM/in.liggghts_run"
     text = script.read_text()
-    for pattern in OUTPUT_INTERVALS:
-        interval = re.search(pattern, reference, re.M).group(2)
+    for pattern, interval in (
+        (r"^(thermo\s+)\d+", plan.thermo_interval),
+        (r"(check/timestep/gran\s+)\d+", plan.thermo_interval),
+        (r"^(dump\s+frames\s+all\s+custom\s+)\d+", plan.output_interval),
+        (r"^(restart\s+)\d+", plan.restart_interval),
+    ):
         text, n = re.subn(pattern, rf"\g<1>{interval}", text, flags=re.M)
         if n != 1:
             raise SystemExit(f"{script}: {n} matches of {pattern!r}")
@@ -118,10 +120,8 @@ def cases(resolution: int, cfd_steps: int, root: Path) -> tuple[Path, Path, int,
     coupled, dry = root / f"IM-r{resolution}", root / f"IM-r{resolution}-dry"
     render_case(scene, coupled)
     render_case(scene.replace(name=f"{scene.name}-dry", fluid=None), dry)
-    for short, full_scene in ((coupled, full), (dry, full.replace(fluid=None))):
-        render_case(full_scene, root / "full")
-        full_run_output(short, root / "full")
-        shutil.rmtree(root / "full")
+    full_run_output(coupled, full)
+    full_run_output(dry, full.replace(fluid=None))
     shortened = ["-var", "n_settle", str(SETTLE_STEPS), "-var", "n_relax", str(RELAX_STEPS)]
     packing = subprocess.run(
         ["liggghts", "-in", "in.liggghts_init", *shortened],
