@@ -10,14 +10,14 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "cfdem_collapse"
 #: Modules of numba kernels: their calls to one another are positional.
-KERNEL_MODULES = {"kernels.py", "pressure.py", "models.py", "exchange.py", "stages.py", "stress.py"}
+KERNEL_MODULES = {"kernels.py", "pressure.py", "models.py", "exchange.py", "stages.py", "cell_fields.py"}
 #: Callees whose arguments are positional by nature (by the source text of the called expression).
 POSITIONAL_CALLEES = (
     "kernels.",
     "stages.momentum_predictor",
     "stages.pressure_operator",
     "stages.correctors",
-    "stress.div_tau",
+    "cell_fields.",
     "self._lib.",
     "AtomViews",
     "run_isolated",

@@ -2,7 +2,7 @@
 
 `KernelByKernelSolver` is `piso.PisoSolver` whose `step` runs as it did before the stages were compiled into three
 calls: each kernel of `kernels` and `pressure` called from Python, the fields between them computed by NumPy; and
-its `div_tau` is the NumPy expression that `stress.div_tau` compiles. It
+its coupling fields `u`, `grad_p` and `div_tau` are the NumPy expressions that `cell_fields` compiles. It
 does the same floating-point operations in the same order (the closed box's mean of the pressure right-hand side
 is `stages.mean`'s C-order sum here too), so its state must equal the solver's to the last bit, step after step
 (tests/coupler/test_fluid_stages.py).
@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from cfdem_collapse.coupler.fluid import grid, kernels, stages
-from cfdem_collapse.coupler.fluid.boundaries import Inlet, Wall
+from cfdem_collapse.coupler.fluid.boundaries import Inlet, Outlet, Wall
 from cfdem_collapse.coupler.fluid.piso import MAX_JACOBI_SWEEPS, SCHEMES, PisoSolver, StepReport
 
 
@@ -246,6 +246,24 @@ class KernelByKernelSolver(PisoSolver):
             for c in range(3):
                 kernels.correct_velocity(c, self._hbya[c], self._rA[c], self._pressure_eps[c], p, g, self._u[c])
         self.p = p
+
+    @property
+    def u(self) -> np.ndarray:
+        """Cell-centred interstitial velocity (nx, ny, nz, 3): mean of the two faces, in NumPy."""
+        return np.stack([grid.to_cells(self.uf[c], c, self.per[c]) for c in range(3)], axis=-1)
+
+    def grad_p(self) -> np.ndarray:
+        """Gauss-linear cell gradient of p (zeroGradient on walls and inlets, an outlet's fixed p), in NumPy."""
+        out = np.zeros(self.N + (3,))
+        for d in range(3):
+            pf = grid.to_faces(self.p, d, self.per[d])
+            if not self.per[d]:
+                for s in (0, 1):
+                    bc = self.bc.face(d, s)
+                    if isinstance(bc, Outlet):
+                        pf[grid.end_slab(3, pf.shape[d], d, s)] = bc.p
+            out[..., d] = grid.difference_to_cells(pf, d, self.per[d]) / self.h
+        return out
 
     def div_tau(self) -> np.ndarray:
         """div(tau) at cell centres, tau = rho nu [grad U + dev(T(grad U))], (nx, ny, nz, 3) [N/m^3].

@@ -2,7 +2,8 @@
 
 The kernels take a row's neighbours along the last axis without the index table (only its two ends use
 it); their sums must still be those of the definition in `kernels._row_neighbour_sums`, term by term in
-the same order, so equal to the last bit, on every kind of axis: periodic or not, of 1, 2 or more cells.
+the same order, so equal to the last bit, on every kind of axis: periodic or not, of 1, 2 or more cells
+(the Gauss-Seidel sweep, whose rows are recurrences, equal to rounding).
 """
 
 from __future__ import annotations
@@ -70,12 +71,16 @@ def test_gauss_seidel_sweeps_point_by_point(shape, periodic, forward: bool) -> N
     rng = np.random.default_rng(12)
     S = _random_stencil(shape, periodic, rng)
     x, b = rng.standard_normal(shape), rng.standard_normal(shape)
-    expected = x.copy()
+    expected, x0 = x.copy(), x.copy()
     points = list(np.ndindex(shape))
     for P in points if forward else points[::-1]:  # lexicographic, each point with its updated predecessors
         expected[P] = (b[P] - _neighbour_sum(S, expected, P)) * (1.0 / S.diag[P])
-    _gauss_seidel(S, 1.0 / S.diag, b, x, forward, np.empty(shape[2]))
-    assert np.array_equal(x, expected)
+    inverse = 1.0 / S.diag
+    _gauss_seidel(S, inverse, S.lower[2] * inverse, S.upper[2] * inverse, b, x, forward, np.empty(shape[2]))
+    # the same sweep, its rows as a recurrence (pressure._gauss_seidel): equal to rounding; a Jacobi sweep is not
+    np.testing.assert_allclose(x, expected, rtol=1e-12, atol=1e-12)
+    jacobi = (b - np.array([_neighbour_sum(S, x0, P) for P in points]).reshape(shape)) * inverse
+    assert not np.allclose(x, jacobi, rtol=1e-6)
 
 
 @pytest.mark.parametrize("periodic", [False, True])

@@ -280,9 +280,9 @@ def test_quiescent_varying_alpha_no_spurious_currents(hydrostatic: bool, model_t
     assert np.abs(solver.u).max() < 1e-10
     if hydrostatic:
         assert np.abs(run(unbalanced).u).max() > 1e-4  # m/s
-        gp = solver.grad_p(walls="extrapolate")
-        assert np.allclose(gp[..., 1], g, rtol=1e-8)
-        assert np.abs(gp[..., [0, 2]]).max() < 1e-8
+        face_gradient = [np.diff(solver.p, axis=d) / h for d in range(3)]  # hydrostatic between every two cells
+        assert np.allclose(face_gradient[1], g, rtol=1e-8)
+        assert max(np.abs(face_gradient[d]).max() for d in (0, 2)) < 1e-8
         gp = solver.grad_p()  # OpenFOAM's Gauss linear with zeroGradient p: halved in wall cells
         assert np.allclose(gp[:, 1:-1, :, 1], g, rtol=1e-8)
         assert np.allclose(gp[:, [0, -1], :, 1], g / 2, rtol=1e-8)

@@ -1,5 +1,5 @@
-"""The compiled stages of the PISO step (`stages`) and div(tau) (`stress`) against the same step kernel by kernel
-and div(tau) in NumPy (the oracle).
+"""The compiled stages of the PISO step (`stages`) and the coupling fields u, grad p, div(tau) (`cell_fields`)
+against the same step kernel by kernel and those fields in NumPy (the oracle).
 
 Both run the same floating-point operations in the same order, so the state after every step must be the
 same to the last bit, on every kind of box: closed (the pressure's reference cell, the right-hand side's mean
@@ -72,4 +72,6 @@ def test_the_compiled_stages_step_as_the_kernels_one_by_one(name: str) -> None:
         assert reports[0].continuity_error == pytest.approx(reports[1].continuity_error, rel=1e-9, abs=1e-18)
         assert reports[0].max_cfl == reports[1].max_cfl
         assert np.array_equal(new.div_tau(), reference.div_tau()), k  # the viscous force's field
+        assert np.array_equal(new.grad_p(), reference.grad_p()), k  # the pressure gradient force's
+        assert np.array_equal(new.u, reference.u), k  # the drag's
     assert max(np.abs(u).max() for u in solvers[0].uf) > 1e-4  # the fluid moved

@@ -42,7 +42,7 @@ is removed and reported as `StepReport.incompatibility`.
 
 Modules: `boundaries` (the conditions of each box face), `grid` (MAC-grid interpolation and
 differences for the coupling fields), `kernels` (the compiled stencils), `pressure` (the pressure
-solve), `stages` (the step's compiled stages), `stress` (div tau for the viscous force), `piso`
+solve), `stages` (the step's compiled stages), `cell_fields` (u, grad p, div tau at the cells for the exchange), `piso`
 (`PisoSolver`, `StepReport`), `solver` (`FluidSolver`: the box's axes reversed for the kernels),
 `openfoam` (blockMeshDict and volFields via foamlib).
 """

@@ -4,8 +4,8 @@ Cell quantities (p, eps, Ksl, Us) sit at cell centres; component c of U on the f
 Along an axis of n cells a cell-like array has n points; a face-like one n + 1 (n if the axis is
 periodic, face i lying between cells i - 1 and i). Interpolation is linear with zero gradient at
 non-periodic ends (``interpolationSchemes linear`` of cfdemSolverPiso's tutorials' fvSchemes).
-These serve the coupling fields (U at cell centres, grad p, div tau), which are evaluated once
-per coupling step; the PISO step itself runs on the compiled kernels of `kernels`.
+They set up the face velocities from a cell field and are the NumPy statement of the coupling fields
+(U at cell centres, grad p, div tau) that `cell_fields` compiles; the PISO step runs on `kernels`.
 """
 
 from __future__ import annotations

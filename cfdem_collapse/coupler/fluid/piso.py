@@ -15,7 +15,7 @@ import scipy.sparse.linalg as spla
 
 from cfdem_collapse.scene.definition import ModelType
 
-from . import grid, kernels, stages, stress
+from . import cell_fields, grid, kernels, stages
 from .boundaries import Boundaries, Inlet, Outlet
 from .controls import TIGHT, SolverControls
 from .pressure import PressureSolver
@@ -217,8 +217,10 @@ class PisoSolver:
 
     @property
     def u(self) -> np.ndarray:
-        """Cell-centred interstitial velocity (nx, ny, nz, 3): mean of the two faces."""
-        return np.stack([grid.to_cells(self.uf[c], c, self.per[c]) for c in range(3)], axis=-1)
+        """Cell-centred interstitial velocity (nx, ny, nz, 3): mean of the two faces (`cell_fields.cell_velocity`)."""
+        out = np.empty(self.N + (3,))
+        cell_fields.cell_velocity(tuple(self.uf), self._grid.periodic, out)
+        return out
 
     def set_velocity(self, u_cell: np.ndarray) -> None:
         """Initialise the face velocities by interpolating a cell-centred (nx, ny, nz, 3) field."""
@@ -396,40 +398,23 @@ class PisoSolver:
         return count[0]
 
     # ---------------------------------------------------------------- coupling fields
-    def grad_p(self, walls: str = "zeroGradient") -> np.ndarray:
-        """Gauss-linear cell gradient of the kinematic pressure, (nx, ny, nz, 3) [m/s^2].
+    def grad_p(self) -> np.ndarray:
+        """Gauss-linear cell gradient of the kinematic pressure, (nx, ny, nz, 3) [m/s^2] (`cell_fields`).
 
-        gradPForce (CFDEMcoupling gradPForce.C): F = -V_p rho grad_p (model A).
-        ``walls="zeroGradient"`` is OpenFOAM's fvc::grad with cfdemSolverPiso's zeroGradient p on
-        walls/inlets (the boundary face takes the cell value, which halves the gradient in the
-        wall-adjacent cells); ``"extrapolate"`` gives wall-adjacent cells the gradient of their
-        interior face instead (what the fluid momentum there actually sees).
+        gradPForce (CFDEMcoupling gradPForce.C): F = -V_p rho grad_p (model A), OpenFOAM's fvc::grad with
+        cfdemSolverPiso's zeroGradient p on walls/inlets (the boundary face takes the cell value, which halves the
+        gradient in the wall-adjacent cells) and the fixed p of an outlet.
         """
-        if walls not in ("zeroGradient", "extrapolate"):
-            raise ValueError(f"walls={walls!r}: not 'zeroGradient' or 'extrapolate'")
-        out = np.zeros(self.N + (3,))
-        for d in range(3):
-            pf = grid.to_faces(self.p, d, self.per[d])
-            if not self.per[d]:
-                for s in (0, 1):
-                    bc = self.bc.face(d, s)
-                    if isinstance(bc, Outlet):
-                        pf[grid.end_slab(3, pf.shape[d], d, s)] = bc.p
-            g = grid.difference_to_cells(pf, d, self.per[d]) / self.h
-            if walls == "extrapolate" and not self.per[d]:
-                gf = grid.difference_to_faces(self.p, d, False) / self.h  # interior face gradients
-                for s in (0, 1):
-                    if not isinstance(self.bc.face(d, s), Outlet):
-                        g[grid.end_slab(3, g.shape[d], d, s)] = gf[grid.end_slab(3, gf.shape[d], d, s, inset=1)]
-            out[..., d] = g
+        out = np.empty(self.N + (3,))
+        cell_fields.pressure_gradient(self.p, self._grid, out)
         return out
 
     def div_tau(self) -> np.ndarray:
         """div(tau) at cell centres, tau = rho nu [grad U + dev(T(grad U))], (nx, ny, nz, 3) [N/m^3].
 
         viscForce (CFDEMcoupling viscForce.C): F = V_p div_tau. Computed as rho nu [lap U + (2/3)
-        grad(div U)] with the MAC divergence and wall/inlet values as Dirichlet data (`stress.div_tau`).
+        grad(div U)] with the MAC divergence and wall/inlet values as Dirichlet data (`cell_fields.div_tau`).
         """
         out = np.empty(self.N + (3,))
-        stress.div_tau(tuple(self.uf), self._grid, self.rho, self.nu, out)
+        cell_fields.div_tau(tuple(self.uf), self._grid, self.rho, self.nu, out)
         return out

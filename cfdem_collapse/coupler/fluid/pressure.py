@@ -15,7 +15,7 @@ V-cycle:
 * transfers: restriction = sum over the aggregate, prolongation = injection (its transpose);
 * smoothing: `PRE_SWEEPS` forward Gauss-Seidel sweeps going down, as many backward going up, so
   the V-cycle is a symmetric positive definite preconditioner; the coarsest level is solved by
-  its dense inverse.
+  its dense Cholesky factor (LAPACK's potrf through numba; a third of the cost of its inverse).
 
 Written by hand: pyamg's smoothed aggregation needs a setup (~10x a V-cycle here) each time the
 matrix changes, and no library offers a matrix-free geometric multigrid for numba.
@@ -60,7 +60,11 @@ class Hierarchy(NamedTuple):
     lower: np.ndarray  #: stencil lower coefficients, 3 per cell (level l at 3 offsets[l])
     upper: np.ndarray  #: stencil upper coefficients
     inverse_diag: np.ndarray  #: 1 / diag, per cell of every level (the smoother multiplies by it)
-    coarsest_inverse: np.ndarray  #: (m, m) dense inverse of the coarsest level
+    #: lower / diag and upper / diag of the last axis, per cell of every level: the smoother's recurrence along a row
+    lower_ratio: np.ndarray
+    upper_ratio: np.ndarray
+    #: (2, m, m) the coarsest level's Cholesky factor L (lower) and its transpose (L L^T = its dense matrix)
+    coarsest_factor: np.ndarray
     neighbours: np.ndarray  #: (levels, 3, 2, max n) `kernels.neighbour_table` per level
     coarse_index: np.ndarray  #: (levels, 3, max n) the coarse cell of each cell along each axis
     x: np.ndarray  #: work: corrections per level
@@ -90,7 +94,9 @@ def new_hierarchy(shape: tuple[int, int, int], periodic: np.ndarray) -> Hierarch
         np.zeros(3 * total),
         np.zeros(3 * total),
         np.zeros(total),
-        np.zeros((m, m)),
+        np.zeros(total),
+        np.zeros(total),
+        np.zeros((2, m, m)),
         np.array([_padded_table(s, periodic, int(shapes[0].max())) for s in shapes]),
         np.array([[np.arange(int(shapes[0].max())) // (2 if f else 1) for f in pair] for pair in flags]),
         np.zeros(total),
@@ -130,11 +136,6 @@ def _vector(H, v, lev):
     return v[o0:o1].reshape((H.shapes[lev, 0], H.shapes[lev, 1], H.shapes[lev, 2]))
 
 
-@numba.njit(cache=True, inline="always")
-def _coarse(i, d, flags):
-    return i // 2 if flags[d] else i
-
-
 @numba.njit(cache=True)
 def _width(coarse_i, n_fine, paired):
     """Fine cells in coarse cell coarse_i along an axis of n_fine cells."""
@@ -142,35 +143,60 @@ def _width(coarse_i, n_fine, paired):
 
 
 @numba.njit(cache=True)
-def _coarsen(fine, coarse, flags, periodic):
-    """Rediscretised coarse stencil of `fine` (see the module docstring)."""
+def _face_weights(n_fine, n_coarse, paired, periodic):
+    """Per fine cell along an axis, how its lower and upper coefficients enter its coarse cell's: (on, width) each.
+
+    A fine cell's lower (upper) coefficient is its coarse cell's lower (upper) face when it is the first
+    (last) cell of its aggregate (on = 1, else 0); a paired axis divides it by the distance of the coarse
+    centres in fine cells, ``width`` (1 where the axis is not paired).
+    """
+    on_lo, on_hi, width_lo, width_hi = np.zeros(n_fine), np.zeros(n_fine), np.ones(n_fine), np.ones(n_fine)
+    for i in range(n_fine):
+        coarse_i = i // 2 if paired else i
+        if i == (2 * coarse_i if paired else coarse_i):
+            on_lo[i] = 1.0
+            if paired and (periodic or coarse_i > 0):  # else no face below: the coefficient is 0
+                below = (coarse_i - 1) % n_coarse if periodic else coarse_i - 1
+                width_lo[i] = 0.5 * (_width(coarse_i, n_fine, paired) + _width(below, n_fine, paired))
+        if i == (min(2 * coarse_i + 1, n_fine - 1) if paired else coarse_i):
+            on_hi[i] = 1.0
+            if paired and (periodic or coarse_i < n_coarse - 1):
+                above = (coarse_i + 1) % n_coarse if periodic else coarse_i + 1
+                width_hi[i] = 0.5 * (_width(coarse_i, n_fine, paired) + _width(above, n_fine, paired))
+    return on_lo, on_hi, width_lo, width_hi
+
+
+@numba.njit(cache=True)
+def _coarsen(fine, coarse, flags, coarse_index, periodic):
+    """Rediscretised coarse stencil of `fine` (see the module docstring); coarse_index: (3, max n) the coarse
+    cell of each fine cell along each axis. The aggregates' faces come from `_face_weights`' tables: no branch
+    per cell."""
     nf = fine.diag.shape
     nc = coarse.diag.shape
     coarse.diag[:] = 0.0
     coarse.lower[:] = 0.0
     coarse.upper[:] = 0.0
+    w0 = _face_weights(nf[0], nc[0], flags[0], periodic[0])
+    w1 = _face_weights(nf[1], nc[1], flags[1], periodic[1])
+    w2 = _face_weights(nf[2], nc[2], flags[2], periodic[2])
+    c0, c1, c2 = coarse_index[0], coarse_index[1], coarse_index[2]
+    lo_f, up_f, lo_c, up_c = fine.lower, fine.upper, coarse.lower, coarse.upper
     for i0 in range(nf[0]):
+        q0 = c0[i0]
         for i1 in range(nf[1]):
+            q1 = c1[i1]
             for i2 in range(nf[2]):
-                P = (i0, i1, i2)
-                Q = (_coarse(i0, 0, flags), _coarse(i1, 1, flags), _coarse(i2, 2, flags))
-                extra = fine.diag[P]
-                for d in range(3):
-                    lo, hi = fine.lower[d][P], fine.upper[d][P]
-                    extra += lo + hi
-                    paired = flags[d]
-                    coarse_i = Q[d]
-                    first = P[d] == (2 * coarse_i if paired else coarse_i)
-                    last = P[d] == (min(2 * coarse_i + 1, nf[d] - 1) if paired else coarse_i)
-                    if first and lo != 0.0:
-                        below = (coarse_i - 1) % nc[d] if periodic[d] else coarse_i - 1
-                        width = 0.5 * (_width(coarse_i, nf[d], paired) + _width(below, nf[d], paired))
-                        coarse.lower[d][Q] += lo / width if paired else lo
-                    if last and hi != 0.0:
-                        above = (coarse_i + 1) % nc[d] if periodic[d] else coarse_i + 1
-                        width = 0.5 * (_width(coarse_i, nf[d], paired) + _width(above, nf[d], paired))
-                        coarse.upper[d][Q] += hi / width if paired else hi
-                coarse.diag[Q] += extra
+                q2 = c2[i2]
+                l0, u0 = lo_f[0, i0, i1, i2], up_f[0, i0, i1, i2]
+                l1, u1 = lo_f[1, i0, i1, i2], up_f[1, i0, i1, i2]
+                l2, u2 = lo_f[2, i0, i1, i2], up_f[2, i0, i1, i2]
+                coarse.diag[q0, q1, q2] += fine.diag[i0, i1, i2] + (l0 + u0) + (l1 + u1) + (l2 + u2)
+                lo_c[0, q0, q1, q2] += l0 / w0[2][i0] * w0[0][i0]
+                up_c[0, q0, q1, q2] += u0 / w0[3][i0] * w0[1][i0]
+                lo_c[1, q0, q1, q2] += l1 / w1[2][i1] * w1[0][i1]
+                up_c[1, q0, q1, q2] += u1 / w1[3][i1] * w1[1][i1]
+                lo_c[2, q0, q1, q2] += l2 / w2[2][i2] * w2[0][i2]
+                up_c[2, q0, q1, q2] += u2 / w2[3][i2] * w2[1][i2]
     for i0 in range(nc[0]):
         for i1 in range(nc[1]):
             for i2 in range(nc[2]):
@@ -209,9 +235,15 @@ def rebuild(H):
     """Coarse levels and the coarsest inverse from the finest stencil (already in H)."""
     nlev = len(H.shapes)
     for lev in range(nlev - 1):
-        _coarsen(_level(H, lev), _level(H, lev + 1), H.coarsened[lev], H.periodic)
+        _coarsen(_level(H, lev), _level(H, lev + 1), H.coarsened[lev], H.coarse_index[lev], H.periodic)
     H.inverse_diag[:] = 1.0 / H.diag
-    H.coarsest_inverse[:, :] = np.linalg.inv(_dense(_level(H, nlev - 1)))
+    for lev in range(nlev):
+        S, inverse = _level(H, lev), _vector(H, H.inverse_diag, lev)
+        np.multiply(S.lower[2], inverse, _vector(H, H.lower_ratio, lev))
+        np.multiply(S.upper[2], inverse, _vector(H, H.upper_ratio, lev))
+    factor = np.linalg.cholesky(_dense(_level(H, nlev - 1)))  # symmetric positive definite (module docstring)
+    H.coarsest_factor[0] = factor
+    H.coarsest_factor[1] = factor.T
 
 
 @numba.njit(cache=True, inline="always")
@@ -222,17 +254,23 @@ def _gauss_seidel_at(S, inverse_diag, b, x, P, km, kp, row):
 
 
 @numba.njit(cache=True)
-def _gauss_seidel(S, inverse_diag, b, x, forward, row):
+def _gauss_seidel(S, inverse_diag, lower_ratio, upper_ratio, b, x, forward, row):
     """One lexicographic Gauss-Seidel sweep on S x = b (forward, or backward: its adjoint).
 
     Per row (i0, i1) the terms of the rows around it first (`kernels._across_rows`: those rows are not
-    changed by this one's update), then the cells of the row in order, each with its updated
-    predecessor: the point-by-point sweep, to the last bit. It multiplies by the
-    stored 1 / diag (a division per cell costs ~2x). ``row``: work array of the row's length.
+    changed by this one's update). Along the row, x_k = (b_k - s_k - l_k x_(k-1) - u_k x_(k+1)) / a_k with
+    s_k the terms across rows: going forward x_(k+1) is still the old value, so
+    c_k = (b_k - s_k - u_k x_(k+1)) / a_k is one vectorised pass and the sweep is the recurrence
+    x_k = c_k - (l_k / a_k) x_(k-1) (backward: c_k with l_k x_(k-1), x_k = c_k - (u_k / a_k) x_(k+1)): the same
+    sweep as point by point (to rounding), one multiply-subtract per cell on the chain instead of four
+    operations. The row's two ends take their (wrapped) neighbours point by point, the first before the
+    recurrence and the last after it. lower_ratio, upper_ratio: l / a and u / a of the last axis (`rebuild`).
+    ``row``: work array of the row's length.
     """
     n0, n1, n2 = x.shape
     t = S.neighbours
     last = n2 - 1
+    lo, up = S.lower[2], S.upper[2]
     for t0 in range(n0):
         i0 = t0 if forward else n0 - 1 - t0
         for t1 in range(n1):
@@ -242,13 +280,40 @@ def _gauss_seidel(S, inverse_diag, b, x, forward, row):
             _gauss_seidel_at(S, inverse_diag, b, x, (i0, i1, first), t[2, 0, first], t[2, 1, first], row)
             if forward:
                 for k in range(1, last):
-                    _gauss_seidel_at(S, inverse_diag, b, x, (i0, i1, k), k - 1, k + 1, row)
+                    row[k] = (b[i0, i1, k] - row[k] - up[i0, i1, k] * x[i0, i1, k + 1]) * inverse_diag[i0, i1, k]
+                for k in range(1, last):
+                    x[i0, i1, k] = row[k] - lower_ratio[i0, i1, k] * x[i0, i1, k - 1]
             else:
+                for k in range(1, last):
+                    row[k] = (b[i0, i1, k] - row[k] - lo[i0, i1, k] * x[i0, i1, k - 1]) * inverse_diag[i0, i1, k]
                 for k in range(last - 1, 0, -1):
-                    _gauss_seidel_at(S, inverse_diag, b, x, (i0, i1, k), k - 1, k + 1, row)
+                    x[i0, i1, k] = row[k] - upper_ratio[i0, i1, k] * x[i0, i1, k + 1]
             if last > 0:
                 end = last - first
                 _gauss_seidel_at(S, inverse_diag, b, x, (i0, i1, end), t[2, 0, end], t[2, 1, end], row)
+
+
+@numba.njit(cache=True)
+def _coarsest_solve(factor, b, x):
+    """x = (L L^T)^-1 b by forward and back substitution, factor = (L, L^T)."""
+    L, U = factor[0], factor[1]
+    m = b.size
+    for i in range(m):
+        s = b[i]
+        for j in range(i):
+            s -= L[i, j] * x[j]
+        x[i] = s / L[i, i]
+    for i in range(m - 1, -1, -1):
+        s = x[i]
+        for j in range(i + 1, m):
+            s -= U[i, j] * x[j]
+        x[i] = s / U[i, i]
+
+
+@numba.njit(cache=True, inline="always")
+def _smoother(H, lev):
+    """The smoother's arrays of level lev: 1 / diag, lower / diag and upper / diag of the last axis."""
+    return _vector(H, H.inverse_diag, lev), _vector(H, H.lower_ratio, lev), _vector(H, H.upper_ratio, lev)
 
 
 @numba.njit(cache=True)
@@ -261,8 +326,9 @@ def _vcycle(H, b, out):
         S = _level(H, lev)
         x, bl = _vector(H, H.x, lev), _vector(H, H.b, lev)
         x[:] = 0.0
+        inverse, lower_ratio, upper_ratio = _smoother(H, lev)
         for _ in range(PRE_SWEEPS):
-            _gauss_seidel(S, _vector(H, H.inverse_diag, lev), bl, x, True, row)
+            _gauss_seidel(S, inverse, lower_ratio, upper_ratio, bl, x, True, row)
         bc = _vector(H, H.b, lev + 1)
         bc[:] = 0.0
         c0, c1, c2 = H.coarse_index[lev, 0], H.coarse_index[lev, 1], H.coarse_index[lev, 2]
@@ -273,13 +339,8 @@ def _vcycle(H, b, out):
                 for i2 in range(n2):
                     res = bl[i0, i1, i2] - S.diag[i0, i1, i2] * x[i0, i1, i2] - row[i2]
                     bc[c0[i0], c1[i1], c2[i2]] += res
-    o0 = H.offsets[nlev - 1]
-    m = H.coarsest_inverse.shape[0]
-    for i in range(m):
-        s = 0.0
-        for j in range(m):
-            s += H.coarsest_inverse[i, j] * H.b[o0 + j]
-        H.x[o0 + i] = s
+    o0, o1 = H.offsets[nlev - 1], H.offsets[nlev]
+    _coarsest_solve(H.coarsest_factor, H.b[o0:o1], H.x[o0:o1])
     for lev in range(nlev - 2, -1, -1):
         S = _level(H, lev)
         x, bl, xc = _vector(H, H.x, lev), _vector(H, H.b, lev), _vector(H, H.x, lev + 1)
@@ -289,8 +350,9 @@ def _vcycle(H, b, out):
             for i1 in range(n1):
                 for i2 in range(n2):
                     x[i0, i1, i2] += xc[c0[i0], c1[i1], c2[i2]]
+        inverse, lower_ratio, upper_ratio = _smoother(H, lev)
         for _ in range(PRE_SWEEPS):
-            _gauss_seidel(S, _vector(H, H.inverse_diag, lev), bl, x, False, row)
+            _gauss_seidel(S, inverse, lower_ratio, upper_ratio, bl, x, False, row)
     out[:] = _vector(H, H.x, 0)
 
 

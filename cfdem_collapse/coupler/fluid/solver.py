@@ -225,9 +225,9 @@ class FluidSolver:
         )
 
     # ---------------------------------------------------------------- coupling fields
-    def grad_p(self, walls: str = "zeroGradient") -> np.ndarray:
+    def grad_p(self) -> np.ndarray:
         """Cell gradient of the kinematic pressure, (nx, ny, nz, 3) [m/s^2] (`PisoSolver.grad_p`)."""
-        return _vectors_out(self.solver.grad_p(walls))
+        return _vectors_out(self.solver.grad_p())
 
     def div_tau(self) -> np.ndarray:
         """div(tau) at cell centres, (nx, ny, nz, 3) [N/m^3] (`PisoSolver.div_tau`)."""
