@@ -21,10 +21,12 @@ before the PISO loop):
 4. LIGGGHTS runs couplingInterval steps (``run N pre no``, its own dumps and restarts).
 
 Steps 3 and 4 read only what step 2 wrote and write disjoint data (the fluid its own fields, LIGGGHTS
-its atoms), so by default the fluid step, and the u, grad p, div tau of t_k+1 that the next exchange
+its atoms), so on one rank by default the fluid step, and the u, grad p, div tau of t_k+1 that the next exchange
 reads, run on a thread of their own while LIGGGHTS runs (``CFDEM_COLLAPSE_OVERLAP=off``: one after
 the other): a coupling step then costs exchange + max(DEM, fluid) on two cores, with the sequential
-order's results bit for bit. LIGGGHTS, called through ctypes, releases the GIL while it runs, and so do
+order's results bit for bit. On several ranks the default is the sequential order (`OVERLAP_ENV`:
+``on`` overlaps there too, with the same results): the DEM's ranks step in lockstep, so a fluid thread
+beside rank 0's DEM holds every rank back. LIGGGHTS, called through ctypes, releases the GIL while it runs, and so do
 the fluid step's compiled stages (`fluid.stages`).
 
 On MPI ranks (``mpirun -np N python -m mpi4py -m cfdem_collapse.coupler CASE``) LIGGGHTS runs its own
@@ -103,10 +105,13 @@ class FluidPlacement(StrEnum):
     REPLICATED = "replicated"
 
 
-#: Whether the fluid step runs beside LIGGGHTS' next couplingInterval (default first): "on" or "off"
-#: (after the exchange, then the DEM: cfdemSolverPiso's sequential order). Same results either way.
+#: Whether the fluid step runs beside LIGGGHTS' next couplingInterval (default first): "auto" (on one rank, not on
+#: several), "on" or "off" (after the exchange, then the DEM: cfdemSolverPiso's sequential order). Same results either
+#: way. On several ranks the fluid's thread shares rank 0's core with its DEM, whose lockstep partners then wait for
+#: it: at h_i = 30 d_p on 2 ranks (fluid on rank 0) a coupling step took 16.99 ms beside and 15.91 ms after
+#: (benchmarks/bench_coupler.py's scene, 2-core AMD EPYC); one rank beside, 16.33 ms.
 OVERLAP_ENV = "CFDEM_COLLAPSE_OVERLAP"
-OVERLAP_MODES = ("on", "off")
+OVERLAP_MODES = ("auto", "on", "off")
 #: The line the coupler prints at the end: wall time per coupling step of each part (benchmarks read it).
 SPLIT_PREFIX = "coupling split"
 
@@ -357,15 +362,16 @@ def run(case: Path) -> None:
             f"{FLUID_PLACEMENT_ENV} = {os.environ[FLUID_PLACEMENT_ENV]!r}: choose one of {'|'.join(FluidPlacement)}"
         ) from None
     on_root = placement is FluidPlacement.ROOT and comm.size > 1
-    overlap = os.environ.get(OVERLAP_ENV, OVERLAP_MODES[0])
-    if overlap not in OVERLAP_MODES:
-        raise SystemExit(f"{OVERLAP_ENV} = {overlap!r}: choose one of {'|'.join(OVERLAP_MODES)}")
+    mode = os.environ.get(OVERLAP_ENV, OVERLAP_MODES[0])
+    if mode not in OVERLAP_MODES:
+        raise SystemExit(f"{OVERLAP_ENV} = {mode!r}: choose one of {'|'.join(OVERLAP_MODES)}")
+    overlap = mode == "on" or (mode == "auto" and comm.size == 1)
     settings = CouplingSettings.from_plan(ctx)
     fluid = None
     if rank0 or not on_root:
         controls = from_fv_solution(paths.CasePaths(case).cfd / "system" / "fvSolution")  # as cfdemSolverPiso
         fluid = FluidSolver.from_settings((mesh.nx, mesh.ny, mesh.nz), mesh.h, settings, controls=controls)
-    coupler = Coupler(fluid, mesh, settings, comm=comm, fluid_on_root=on_root, overlap=overlap == "on")
+    coupler = Coupler(fluid, mesh, settings, comm=comm, fluid_on_root=on_root, overlap=overlap)
     start = 0
     if os.environ.get(paths.RESUME_ENV) == "1":
         point = checkpoints.resume_point(case)  # every rank, before rank 0 moves anything

@@ -97,9 +97,14 @@ def test_collapse_on_two_ranks_keeps_every_grain_and_follows_one_rank(
     cases = {1: one_rank, 2: released(packed, tmp_path / "np2", 2)}
     series = {n: pd.read_csv(case / "post/series.csv") for n, case in cases.items()}
     one, two = series[1], series[2]
-    assert "ranks=2 fluid=root" in (cases[2] / "logs/coupler.log").read_text()
-    # rank 0 alone solves the fluid and broadcasts its fields, on the loop's thread (not the fluid's)
+    # rank 0 alone solves the fluid, by default after the exchange (the sequential order: on several ranks a
+    # fluid thread beside rank 0's DEM holds every rank back), and broadcasts its fields on the loop's thread
+    assert "overlap=off ranks=2 fluid=root" in (cases[2] / "logs/coupler.log").read_text()
     assert split_of(cases[1])["broadcast"] == 0 < split_of(cases[2])["broadcast"]
+    # the fluid beside the DEM on 2 ranks as well (CFDEM_COLLAPSE_OVERLAP=on): the same bytes
+    beside = released(packed, tmp_path / "np2-beside", 2, env={OVERLAP_ENV: "on"})
+    assert "overlap=on ranks=2" in (beside / "logs/coupler.log").read_text()
+    assert outputs(beside) == outputs(cases[2])
     assert len(one) == len(two) == 6
     assert two["n_p"].nunique() == 1 and two["n_p"].iloc[0] == one["n_p"].iloc[0]  # every grain kept
     # the column has started to move: the front advanced, the kinetic energy is well above round-off
