@@ -12,7 +12,8 @@ its MPI part), fluid fields (u, grad p, div tau at the cells), broadcast (rank 0
 fluid (FluidSolver.step: momentum, pressure, correctors), output, and the Python overhead (the rest of the loop).
 
 At the largest resolution (default h_i = 30 d_p, the paper's) the coupled run is repeated on 2 MPI
-ranks (`--np 2`) with the fluid replicated on both ranks and on rank 0 alone, and the DEM-only run
+ranks (`--np 2`) with the fluid replicated on both ranks and on rank 0 alone, each in the default order (the
+sequential one on several ranks), and on rank 0 beside the DEM (CFDEM_COLLAPSE_OVERLAP=on); and the DEM-only run
 too, for the speed-up. Targets (issue 7): coupled / DEM <= 1.5 at one rank, cost ~ N_grains^b with
 b <= 1.0, speed-up at np = 2 >= 1.7. The packings are shortened (the pour's settling stage cut to
 SETTLE_STEPS; a full h_i = 30 packing is ~0.6 M steps of 11 k grains) and the fill trimmed at h_i as
@@ -58,6 +59,12 @@ COLLAPSE = str(Path(sys.executable).with_name("collapse"))
 SETTLE_STEPS = 60000  # the pour's settling stage, shortened (DEM steps)
 RELAX_STEPS = 5000
 LARGE, LARGE_STEPS = 30, 100  # resolutions >= LARGE run at most LARGE_STEPS CFD steps
+#: The 2-rank runs: where the fluid is solved, and in which order ("auto": the default, sequential on several ranks)
+TWO_RANKS = (
+    (FluidPlacement.REPLICATED, "auto"),
+    (FluidPlacement.ROOT, "auto"),
+    (FluidPlacement.ROOT, "on"),
+)
 PARTS = ("dem", "exchange", "reduce", "fluid_fields", "broadcast", "fluid", "wait", "output", "overhead")
 #: Not a part of the wall time: the loop's CPU time (the largest over the ranks).
 CPU = "cpu"
@@ -83,6 +90,8 @@ def split_of(case: Path, cfd_steps: int) -> dict[str, float]:
         return {"total": 1e3 * float(re.findall(r"wall (\S+) s", log)[-1]) / cfd_steps}
     parts = {k: float(v) for k, v in re.findall(r"(\w+)=([-0-9.eE+]+)", line) if k in (*PARTS, CPU, "total")}
     parts.setdefault("total", sum(v for k, v in parts.items() if k not in ("reduce", CPU)))  # an older coupler
+    if CPU not in parts and "cpu=" in line:
+        raise SystemExit(f"{case}: unreadable split line {line!r}")
     return parts
 
 
@@ -145,9 +154,10 @@ def measure(resolution: int, cfd_steps: int, root: Path, parallel: bool) -> dict
     collapse_run(dry)
     row["split"], row["dem_only"] = split_of(coupled, cfd_steps), dem_ms(dry, cfd_steps)
     if parallel:
-        for placement in (FluidPlacement.REPLICATED, FluidPlacement.ROOT):
-            collapse_run(coupled, "--engine", "builtin", "--np", "2", env={FLUID_PLACEMENT_ENV: placement})
-            row[f"np2_{placement}"] = split_of(coupled, cfd_steps)
+        for placement, order in TWO_RANKS:
+            env = {FLUID_PLACEMENT_ENV: placement, OVERLAP_ENV: order}
+            collapse_run(coupled, "--engine", "builtin", "--np", "2", env=env)
+            row[f"np2_{placement}_{order}"] = split_of(coupled, cfd_steps)
         collapse_run(dry, "--np", "2")
         row["dem_only_np2"] = dem_ms(dry, cfd_steps)
     return row
@@ -195,12 +205,12 @@ def main() -> None:
         f"h_i = {big['resolution']} d_p on 2 MPI ranks, ms per coupling step (speed-up against one rank in "
         "the sequential order; on CPU time against one rank with the overlap):"
     )
-    for placement in ("replicated", "root"):
-        s = big[f"np2_{placement}"]
+    for placement, order in TWO_RANKS:
+        s = big[f"np2_{placement}_{order}"]
         parts = " ".join(f"{p}={s.get(p, 0.0):.3f}" for p in PARTS)
         print(
-            f"  coupled, fluid {placement:10s}: {s['total']:9.3f} ({big['sequential']['total'] / s['total']:.2f}x; "
-            f"on CPU time {big['split'][CPU] / s[CPU]:.2f}x) | {parts}"
+            f"  coupled, fluid {placement:10s} {order:5s}: {s['total']:9.3f} "
+            f"({big['sequential']['total'] / s['total']:.2f}x; on CPU time {big['split'][CPU] / s[CPU]:.2f}x) | {parts}"
         )
     print(f"  DEM only                 : {big['dem_only_np2']:9.3f} ({big['dem_only'] / big['dem_only_np2']:.2f}x)")
 

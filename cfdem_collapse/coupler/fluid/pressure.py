@@ -232,7 +232,7 @@ def _dense(S):
 
 @numba.njit(cache=True)
 def rebuild(H):
-    """Coarse levels and the coarsest inverse from the finest stencil (already in H)."""
+    """Coarse levels, the smoother's ratios and the coarsest level's Cholesky factor from the finest stencil (in H)."""
     nlev = len(H.shapes)
     for lev in range(nlev - 1):
         _coarsen(_level(H, lev), _level(H, lev + 1), H.coarsened[lev], H.coarse_index[lev], H.periodic)
