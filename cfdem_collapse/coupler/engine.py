@@ -79,6 +79,8 @@ __all__ = [
     "FLUID_PLACEMENT_ENV",
     "OVERLAP_ENV",
     "OVERLAP_MODES",
+    "PROGRESS_LINES",
+    "ProgressLines",
     "SPLIT_PREFIX",
     "StepTimes",
     "flat",
@@ -114,6 +116,11 @@ OVERLAP_ENV = "CFDEM_COLLAPSE_OVERLAP"
 OVERLAP_MODES = ("auto", "on", "off")
 #: The line the coupler prints at the end: wall time per coupling step of each part (benchmarks read it).
 SPLIT_PREFIX = "coupling split"
+#: Progress lines per run at most (besides one at every write time): a line every n_steps // PROGRESS_LINES
+#: coupling steps with the largest continuity residual (and its step's d(alpha)/dt) and the largest CFL number
+#: since the line before. One line per step (OpenFOAM's) made J19's viscous case, 924 036 coupling steps, write a
+#: 100 MB log, which `collapse run` reads line by line for its progress (6% of a core beside the 2 ranks).
+PROGRESS_LINES = 2000
 
 
 @dataclass
@@ -306,6 +313,32 @@ class Coupler:
         self.times.fluid += time.perf_counter() - start
 
 
+class ProgressLines:
+    """The coupler's progress lines (`PROGRESS_LINES`): ``Time = t  continuity R of ddt(alpha) S  CFL C``, after every
+    ``n_steps // PROGRESS_LINES`` coupling steps (every step in a shorter run), at every write time (every
+    ``write_every`` steps) and at the last step, with the largest residual R since the line before (and S of its
+    step) and the largest CFL number C since then."""
+
+    def __init__(self, n_steps: int, write_every: int) -> None:
+        self.n_steps, self.write_every = n_steps, write_every
+        self.every = max(1, n_steps // PROGRESS_LINES)
+        self._worst: StepReport | None = None
+        self._cfl = 0.0
+
+    def add(self, k: int, t: float, report: StepReport) -> str | None:
+        """The line after coupling step k (0-based; it ends at simulated time t), or None when none is due."""
+        if self._worst is None or report.continuity_error > self._worst.continuity_error:
+            self._worst = report
+        self._cfl = max(self._cfl, report.max_cfl)
+        done = k + 1
+        if done % self.every and done % self.write_every and done != self.n_steps:
+            return None
+        worst, cfl = self._worst, self._cfl
+        self._worst, self._cfl = None, 0.0
+        residual = f"continuity {worst.continuity_error:.3g} of ddt(alpha) {worst.ddt_eps_mean:.3g}"
+        return f"Time = {t:.10g}  {residual}  CFL {cfl:.3g}"
+
+
 def write_checkpoint(case: Path, t: float, fluid: FluidSolver | None, dem: Liggghts) -> None:
     """The fluid's fields (if given: rank 0's) into CFD/<t>/, then the DEM checkpoint of t; each under a
     ``.part`` name, renamed once whole (`case.checkpoints`); then all but the newest two checkpoints are removed."""
@@ -345,7 +378,7 @@ def world() -> Any:
 
 
 def run(case: Path) -> None:
-    """Run the coupled case to its end time; rank 0 prints 'Time = t' lines (progress) to stdout."""
+    """Run the coupled case to its end time; rank 0 prints 'Time = t' lines (progress, `PROGRESS_LINES`) to stdout."""
     case = case.resolve()
     scene = Scene.load(paths.CasePaths(case).scene)
     ctx = cfd_plan(scene)
@@ -393,17 +426,13 @@ def run(case: Path) -> None:
         dem.file(ctx.liggghts_path, processors=processors)
         dem.run(0)
         clock, cpu = time.perf_counter(), time.process_time()
+        progress = ProgressLines(n_steps, every)
         for k in range(start, n_steps):
             coupler.advance(dem, interval)
             t = (k + 1) * ctx.dt
             report = coupler.last_report
-            if rank0 and report is not None:
-                print(
-                    f"Time = {t:.10g}  continuity {report.continuity_error:.3g} of ddt(alpha) "
-                    f"{report.ddt_eps_mean:.3g}  CFL {report.max_cfl:.3g}  "
-                    f"wall {time.perf_counter() - clock:.1f} s",
-                    flush=True,
-                )
+            if rank0 and report is not None and (line := progress.add(k, t, report)) is not None:
+                print(f"{line}  wall {time.perf_counter() - clock:.1f} s", flush=True)
             if (k + 1) % every == 0 or k + 1 == n_steps:
                 written = time.perf_counter()
                 write_checkpoint(case, t, fluid if rank0 else None, dem)

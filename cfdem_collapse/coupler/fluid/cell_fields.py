@@ -27,26 +27,44 @@ def _ghost(inner, kind, wall_velocity):
     return inner
 
 
+@numba.njit(cache=True, inline="always")
+def _cell_faces(x, P, d, n, periodic):
+    """The cell field x on the two d-faces of cell P, linear (the mean of the face's two cells), the cell's own
+    value on a non-periodic box face: (lower face, upper face)."""
+    i = P[d]
+    here = x[P]
+    if periodic:
+        below, above = x[_with(P, d, (i - 1) % n)], x[_with(P, d, (i + 1) % n)]
+        return 0.5 * (here + below), 0.5 * (above + here)
+    face_lo = 0.5 * (here + x[_with(P, d, i - 1)]) if i > 0 else here
+    face_hi = 0.5 * (x[_with(P, d, i + 1)] + here) if i < n - 1 else here
+    return face_lo, face_hi
+
+
 @numba.njit(cache=True)
-def _face_means(x, d, periodic, out):
-    """out = 0.5 (x[P] + x[P + e_d]): the face-like x along d at the cells, the mean of each cell's two faces."""
+def _face_pairs(x, d, periodic, h, mean, divergence):
+    """mean = 0.5 (x[P] + x[P + e_d]), the face-like x along d at the cells (the mean of each cell's two faces), and
+    unless divergence is None (compiled without it) divergence += (x[P + e_d] - x[P]) / h."""
     numba.literally(d)
-    n0, n1, n2 = out.shape
+    n0, n1, n2 = mean.shape
     n = x.shape[d]
     for i0 in range(n0):
         for i1 in range(n1):
             for i2 in range(n2):
                 P = (i0, i1, i2)
                 up = (P[d] + 1) % n if periodic else P[d] + 1
-                out[P] = 0.5 * (x[P] + x[_with(P, d, up)])
+                lo, hi = x[P], x[_with(P, d, up)]
+                mean[P] = 0.5 * (lo + hi)
+                if divergence is not None:
+                    divergence[P] += (hi - lo) / h
 
 
 @numba.njit(cache=True, nogil=True)
 def cell_velocity(uf, periodic, out):
     """out[..., c] = the mean of component c's two faces of each cell (`grid.to_cells`); out: (n0, n1, n2, 3)."""
-    _face_means(uf[0], 0, periodic[0], out[..., 0])
-    _face_means(uf[1], 1, periodic[1], out[..., 1])
-    _face_means(uf[2], 2, periodic[2], out[..., 2])
+    _face_pairs(uf[0], 0, periodic[0], 1.0, out[..., 0], None)
+    _face_pairs(uf[1], 1, periodic[1], 1.0, out[..., 1], None)
+    _face_pairs(uf[2], 2, periodic[2], 1.0, out[..., 2], None)
 
 
 @numba.njit(cache=True)
@@ -58,25 +76,17 @@ def _gradient_along(p, d, grid, out):
     n0, n1, n2 = out.shape
     n = p.shape[d]
     periodic, h = grid.periodic[d], grid.h
-    lo_outlet, hi_outlet = grid.kinds[d, 0] == OUTLET, grid.kinds[d, 1] == OUTLET
+    lo_outlet = not periodic and grid.kinds[d, 0] == OUTLET
+    hi_outlet = not periodic and grid.kinds[d, 1] == OUTLET
     for i0 in range(n0):
         for i1 in range(n1):
             for i2 in range(n2):
                 P = (i0, i1, i2)
-                i = P[d]
-                here = p[P]
-                if periodic:
-                    below, above = p[_with(P, d, (i - 1) % n)], p[_with(P, d, (i + 1) % n)]
-                    face_lo, face_hi = 0.5 * (here + below), 0.5 * (above + here)
-                else:
-                    if i > 0:
-                        face_lo = 0.5 * (here + p[_with(P, d, i - 1)])
-                    else:
-                        face_lo = grid.outlet_p[d, 0] if lo_outlet else here
-                    if i < n - 1:
-                        face_hi = 0.5 * (p[_with(P, d, i + 1)] + here)
-                    else:
-                        face_hi = grid.outlet_p[d, 1] if hi_outlet else here
+                face_lo, face_hi = _cell_faces(p, P, d, n, periodic)
+                if lo_outlet and P[d] == 0:
+                    face_lo = grid.outlet_p[d, 0]
+                if hi_outlet and P[d] == n - 1:
+                    face_hi = grid.outlet_p[d, 1]
                 out[P] = (face_hi - face_lo) / h
 
 
@@ -113,20 +123,6 @@ def _add_second_difference(y, d, grid, c, h2, out):
 
 
 @numba.njit(cache=True)
-def _add_divergence(x, d, periodic, h, out):
-    """out += (x[P + e_d] - x[P]) / h of the face-like x along d (`grid.difference_to_cells`)."""
-    numba.literally(d)
-    n0, n1, n2 = out.shape
-    n = x.shape[d]
-    for i0 in range(n0):
-        for i1 in range(n1):
-            for i2 in range(n2):
-                P = (i0, i1, i2)
-                up = (P[d] + 1) % n if periodic else P[d] + 1
-                out[P] += (x[_with(P, d, up)] - x[P]) / h
-
-
-@numba.njit(cache=True)
 def _stress_component(lap, divu, d, grid, scale, out):
     """out = scale (lap + (2/3) d(div U)/dx_d): div U on the cell's two d-faces linear, the end value at a
     non-periodic box face."""
@@ -138,14 +134,7 @@ def _stress_component(lap, divu, d, grid, scale, out):
         for i1 in range(n1):
             for i2 in range(n2):
                 P = (i0, i1, i2)
-                i = P[d]
-                here = divu[P]
-                if periodic:
-                    below, above = divu[_with(P, d, (i - 1) % n)], divu[_with(P, d, (i + 1) % n)]
-                    face_lo, face_hi = 0.5 * (here + below), 0.5 * (above + here)
-                else:
-                    face_lo = 0.5 * (here + divu[_with(P, d, i - 1)]) if i > 0 else here
-                    face_hi = 0.5 * (divu[_with(P, d, i + 1)] + here) if i < n - 1 else here
+                face_lo, face_hi = _cell_faces(divu, P, d, n, periodic)
                 out[P] = scale * (lap[P] + (2.0 / 3.0) * ((face_hi - face_lo) / h))
 
 
@@ -159,14 +148,10 @@ def div_tau(uf, grid, rho, nu, out):
     """
     n0, n1, n2 = out.shape[0], out.shape[1], out.shape[2]
     per, h = grid.periodic, grid.h
-    U = np.empty((3, n0, n1, n2))
-    _face_means(uf[0], 0, per[0], U[0])
-    _face_means(uf[1], 1, per[1], U[1])
-    _face_means(uf[2], 2, per[2], U[2])
-    divu = np.zeros((n0, n1, n2))
-    _add_divergence(uf[0], 0, per[0], h, divu)
-    _add_divergence(uf[1], 1, per[1], h, divu)
-    _add_divergence(uf[2], 2, per[2], h, divu)
+    U, divu = np.empty((3, n0, n1, n2)), np.zeros((n0, n1, n2))
+    _face_pairs(uf[0], 0, per[0], h, U[0], divu)
+    _face_pairs(uf[1], 1, per[1], h, U[1], divu)
+    _face_pairs(uf[2], 2, per[2], h, U[2], divu)
     lap = np.zeros((3, n0, n1, n2))
     h2 = h**2
     for c in range(3):
