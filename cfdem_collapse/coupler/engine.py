@@ -111,7 +111,7 @@ class FluidPlacement(StrEnum):
 #: several), "on" or "off" (after the exchange, then the DEM: cfdemSolverPiso's sequential order). Same results either
 #: way. On several ranks the fluid's thread shares rank 0's core with its DEM, whose lockstep partners then wait for
 #: it: at h_i = 30 d_p on 2 ranks (fluid on rank 0) a coupling step took 16.99 ms beside and 15.91 ms after
-#: (benchmarks/bench_coupler.py's scene, 2-core AMD EPYC); one rank beside, 16.33 ms.
+#: (benchmarks/bench_coupler.py's scene, 2-core AMD EPYC, commit 56bad3b); one rank beside, 16.33 ms.
 OVERLAP_ENV = "CFDEM_COLLAPSE_OVERLAP"
 OVERLAP_MODES = ("auto", "on", "off")
 #: The line the coupler prints at the end: wall time per coupling step of each part (benchmarks read it).
