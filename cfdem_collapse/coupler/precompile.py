@@ -41,6 +41,7 @@ def compile_kernels() -> float:
     us = np.zeros((*SHAPE, 3))
     us[..., 1] = -0.01 * (alpha < 1)
     fluid.step(alpha=alpha, alpha_old=alpha, ksl=1e5 * (1 - alpha), us=us)
+    fluid.u  # noqa: B018 (cell_fields.cell_velocity, which the exchange reads every coupling step)
     fluid.grad_p()
     fluid.div_tau()
     return time.perf_counter() - start
