@@ -19,6 +19,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import os
+import re
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -93,6 +94,37 @@ _DOUBLE = ctypes.sizeof(ctypes.c_double)
 _WORLD_MEMBER, _SCREEN_MEMBER = 14, 16
 
 
+#: Screen lines that every ``run N pre no post no`` of a coupled run repeats (stripped): couple/cfd's "CFD Coupling
+#: established at step N", finish.cpp's "Loop time of ..." and blank lines; `compact_screen` drops them, and keeps
+#: only the last of the thermo headers ("Step ...") and rows (numbers only).
+_REPEATED_LINE = re.compile(rb"(CFD Coupling established at step \d+|Loop time of .*)?")
+_NUMBER = re.compile(rb"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?|[-+]?(nan|inf)", re.IGNORECASE)
+
+
+def _is_thermo_row(line: bytes) -> bool:
+    """A thermo row: an integer (the step) then numbers, as thermo.cpp prints them."""
+    words = line.split()
+    return bool(words) and words[0].isdigit() and all(_NUMBER.fullmatch(w) for w in words)
+
+
+def _compacted_screen(text: bytes, header: bytes = b"") -> tuple[bytes, bytes]:
+    """The screen text of a series of short runs without what each run repeats (see `Liggghts.compact_screen`):
+    every other line in order, then the last thermo header (unless it is ``header``, the one kept before) and the
+    last thermo row; and the last header."""
+    kept, last, row = [], header, b""
+    for line in text.splitlines(keepends=True):
+        stripped = line.strip()
+        if _REPEATED_LINE.fullmatch(stripped):
+            continue
+        if stripped.startswith(b"Step "):
+            last = line
+        elif _is_thermo_row(stripped):
+            row = line
+        else:
+            kept.append(line)
+    return b"".join([*kept, b"" if last == header else last, row]), last
+
+
 class AtomViews(NamedTuple):
     """Views (no copies) on one rank's per-atom arrays, local order; see `Liggghts.views`."""
 
@@ -150,6 +182,9 @@ class Liggghts:
         self._handle: ctypes.c_void_p | None = None
         self._needs_setup = True  # a command/file since the last run -> next run must use "pre yes"
         self._has_run = False  # the first run re-creates the coupling arrays (values written before are lost)
+        self._screen_owner = comm is None or comm.rank == 0  # LIGGGHTS opens -screen on rank 0 only
+        self._screen_compacted = 0  # bytes of the screen file already compacted (`compact_screen`)
+        self._screen_header = b""  # the thermo header last kept there
         # a file, never "-screen none": that leaves LIGGGHTS' screen NULL, which several fixes write to unguarded
         argv = ["liggghts", "-screen", str(self.log), "-log", "none" if self.logfile is None else str(self.logfile)]
         argv += [str(a) for a in args]
@@ -233,6 +268,36 @@ class Liggghts:
     def flush(self) -> None:
         """Write LIGGGHTS' buffered screen/log output to the files now (C ``fflush(NULL)``)."""
         flush_c_stdio()
+
+    def compact_screen(self) -> None:
+        """Drop from the screen file what the runs since the last call repeated; on ranks > 0 nothing.
+
+        A coupled run advances LIGGGHTS couplingInterval steps per `run`, and each run prints a thermo header and
+        rows at its start and end, couple/cfd's "CFD Coupling established" and a "Loop time" line: four lines per
+        coupling step, 400 MB for J19's viscous case (924 036 coupling steps). Of the text written since the last
+        call this keeps every other line in order (warnings, write_restart's and print's lines), then the last
+        thermo row, under its header unless that is the one kept last (`_compacted_screen`); what LIGGGHTS writes
+        next follows them. An ``ERROR:`` line comes after the last call, when LIGGGHTS ends the process, and stays
+        where `isolation.screen_error` finds it.
+        """
+        if not self._screen_owner:
+            return
+        libc = ctypes.CDLL(None)
+        libc.fileno.argtypes, libc.fseek.argtypes = [ctypes.c_void_p], [ctypes.c_void_p, ctypes.c_long, ctypes.c_int]
+        stream = ctypes.cast(self._h(), ctypes.POINTER(ctypes.c_void_p))[_SCREEN_MEMBER]
+        if not stream or Path(os.readlink(f"/proc/self/fd/{libc.fileno(stream)}")) != self.log:
+            raise LiggghtsError(f"LIGGGHTS' screen stream is not {self.log}: not the layout of LIGGGHTS 3.8's lammps.h")
+        libc.fflush(ctypes.c_void_p(stream))
+        with self.log.open("r+b") as screen:
+            screen.seek(self._screen_compacted)
+            text, self._screen_header = _compacted_screen(screen.read(), self._screen_header)
+            screen.seek(self._screen_compacted)
+            screen.write(text)
+            screen.truncate()
+            end = screen.tell()
+        if libc.fseek(stream, end, os.SEEK_SET) != 0:
+            raise LiggghtsError(f"cannot move LIGGGHTS' screen stream to byte {end} of {self.log}")
+        self._screen_compacted = end
 
     # ---------------------------------------------------------------- input
     def file(self, path: Path | str, *, processors: str | None = None) -> None:

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from cfdem_collapse.coupler.dem_library import Liggghts, LiggghtsError
-from cfdem_collapse.coupler.isolation import check_script, screen_error
+from cfdem_collapse.coupler.isolation import check_script, run_isolated, screen_error
 
 #: These tests host libliggghts in the test process. It links Debian's VTK 9.1, whose symbols clash
 #: with the PyPI VTK that pyvista loads (a segfault in whichever comes second), so they run in a
@@ -279,3 +279,74 @@ def test_script_errors_are_reported_from_a_child_process(tmp_path: Path) -> None
     with pytest.raises(LiggghtsError, match="requires an 'atom_modify map'"):
         check_script("in.bad", tmp_path, tmp_path / "bad.txt")
     assert "ERROR" in (screen_error(tmp_path / "bad.txt") or "")
+
+
+# ---------------------------------------------------------------- the screen file of many short runs
+def _gas_script(tmp_path: Path) -> str:
+    """A few grains falling in a box, thermo every 100 steps: the screen of a run of short runs."""
+    script = _script(box=(0.01, 0.01, 0.01), force_fix="couple/cfd/force").replace(
+        "#ATOMS",
+        "create_atoms 1 single 0.003 0.005 0.005 units box\ncreate_atoms 1 single 0.007 0.005 0.005 units box\n"
+        "set group all diameter 1e-3 density 2500\nthermo_style custom step atoms ke\nthermo 100",
+    )
+    (tmp_path / "in.two").write_text(script)
+    return "in.two"
+
+
+def _is_number(word: str) -> bool:
+    try:
+        float(word)
+    except ValueError:
+        return False
+    return True
+
+
+def _compact_then_fail(cwd: str, log: str, script: str) -> None:
+    """Runs, a compaction, more runs, then a command LIGGGHTS ends the process on."""
+    with Liggghts(Path(cwd), Path(log)) as lmp:
+        lmp.file(script)
+        for _ in range(30):
+            lmp.run(10)
+        lmp.compact_screen()
+        for _ in range(30):
+            lmp.run(10)
+        lmp.command("fix bad all no_such_style")
+
+
+def test_compacted_screen_keeps_messages_and_the_last_thermo_row(tmp_path: Path) -> None:
+    """60 runs of 10 steps with a print between: after each compaction the file holds the messages (the
+    print's, once) and a thermo row, the one of the current step, under one header; runs go on after them."""
+    log = tmp_path / "screen.txt"
+    with Liggghts(tmp_path, log) as lmp:
+        lmp.file(_gas_script(tmp_path))
+        rows = []
+        for chunk in range(2):
+            for k in range(30):
+                lmp.run(10)
+                if k == 10:
+                    lmp.command(f'print "marker {chunk}"')
+            lmp.flush()
+            raw = log.read_bytes()
+            lmp.compact_screen()
+            text = log.read_bytes()
+            assert raw.count(b"Loop time of") >= 30 and len(text) < len(raw) / 2
+            assert b"Loop time of" not in text and b"CFD Coupling established" not in text and b"\0" not in text
+            lines = text.decode().splitlines()
+            headers = [line for line in lines if line.split()[:1] == ["Step"]]
+            rows = [words for words in map(str.split, lines) if words and all(map(_is_number, words))]
+            assert len(headers) == 1
+            assert [int(r[0]) for r in rows][-1] == lmp.step == 300 * (chunk + 1)  # the last row, last
+            assert [line for line in lines if "marker" in line and "print" not in line] == [
+                f"marker {i}" for i in range(chunk + 1)
+            ]
+        assert len(rows) == 2 and [int(r[1]) for r in rows] == [2, 2]  # step, atoms
+
+
+def test_an_error_after_a_compaction_is_still_reported(tmp_path: Path) -> None:
+    script = _gas_script(tmp_path)
+    log = tmp_path / "screen.txt"
+    with pytest.raises(LiggghtsError, match="no_such_style|Invalid fix style"):
+        run_isolated(_compact_then_fail, str(tmp_path), str(log), script, screens=[log])
+    assert "ERROR" in (screen_error(log) or "") and b"\0" not in log.read_bytes()
+    # the runs after the compaction, not yet compacted (LIGGGHTS' exit sometimes adds a garbled copy of the ERROR line)
+    assert log.read_text(errors="replace").count("Loop time of") == 30
