@@ -51,7 +51,7 @@ import numpy as np
 
 from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.case.render import dem_plan, render_case
-from cfdem_collapse.coupler.engine import FLUID_PLACEMENT_ENV, OVERLAP_ENV, SPLIT_PREFIX, FluidPlacement
+from cfdem_collapse.coupler.engine import FLUID_PLACEMENT_ENV, OVERLAP_ENV, FluidPlacement, read_split
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Scene
 
@@ -85,13 +85,11 @@ def split_of(case: Path, cfd_steps: int) -> dict[str, float]:
     """ms per coupling step of each part, from the coupler's closing line (a coupler without it: the
     total from its last 'wall' clock, for a baseline of an older version on PYTHONPATH)."""
     log = (case / "logs/coupler.log").read_text()
-    line = next((x for x in log.splitlines() if x.startswith(SPLIT_PREFIX)), None)
-    if line is None:
+    split = read_split(log)
+    if split is None:
         return {"total": 1e3 * float(re.findall(r"wall (\S+) s", log)[-1]) / cfd_steps}
-    parts = {k: float(v) for k, v in re.findall(r"(\w+)=([-0-9.eE+]+)", line) if k in (*PARTS, CPU, "total")}
+    parts = {k: v for k, v in split.items() if k in (*PARTS, CPU, "total")}
     parts.setdefault("total", sum(v for k, v in parts.items() if k not in ("reduce", CPU)))  # an older coupler
-    if CPU not in parts and "cpu=" in line:
-        raise SystemExit(f"{case}: unreadable split line {line!r}")
     return parts
 
 

@@ -50,6 +50,7 @@ was killed. The newest two checkpoints are kept.
 from __future__ import annotations
 
 import os
+import re
 import sys
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -82,6 +83,7 @@ __all__ = [
     "PROGRESS_LINES",
     "ProgressLines",
     "SPLIT_PREFIX",
+    "read_split",
     "StepTimes",
     "flat",
     "grid",
@@ -166,6 +168,17 @@ class StepTimes:
             f"{SPLIT_PREFIX} (ms per step, {self.steps} steps): {text} overhead={1e3 * overhead / n:.4g} "
             f"total={1e3 * self.total / n:.4g} cpu={1e3 * self.cpu / n:.4g} overlap={'on' if self.overlap else 'off'}"
         )
+
+
+def read_split(log: str) -> dict[str, float] | None:
+    """The numbers of the last `StepTimes.split` line in a coupler's log (ms per step of each part, ``cpu``, and
+    ``ranks``), or None without one. The line is found wherever it starts: on several ranks, what another rank
+    writes unterminated as it exits (VTK's logger, which libliggghts links, resets the terminal colour with
+    ``ESC[0m``) can land in front of it."""
+    lines = [line[line.index(SPLIT_PREFIX) :] for line in log.splitlines() if SPLIT_PREFIX in line]
+    if not lines:
+        return None
+    return {k: float(v) for k, v in re.findall(r"(\w+)=([-+0-9.eE]+)(?=\s|$)", lines[-1])}
 
 
 @dataclass(frozen=True)
@@ -446,6 +459,7 @@ def run(case: Path) -> None:
         times.cpu = comm.allreduce(times.cpu, op=MPI.MAX)
     if rank0:
         print(f"{times.split()} ranks={comm.size} fluid={placement if comm.size > 1 else 'serial'}", flush=True)
+    comm.Barrier()  # the other ranks end after rank 0's last line, and what they print at exit follows it
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -24,7 +23,7 @@ import pytest
 
 from cfdem_collapse.case.cfd import cfd_plan
 from cfdem_collapse.case.render import render_case
-from cfdem_collapse.coupler.engine import OVERLAP_ENV, SPLIT_PREFIX
+from cfdem_collapse.coupler.engine import OVERLAP_ENV, SPLIT_PREFIX, read_split
 from cfdem_collapse.scene import presets
 from cfdem_collapse.scene.definition import Scene
 
@@ -75,8 +74,9 @@ def released(packed: Packing, case: Path, n_ranks: int, env: dict[str, str] | No
 
 def split_of(case: Path) -> dict[str, float]:
     """The coupler's closing split of a case: ms per coupling step of each part."""
-    line = next(x for x in (case / "logs/coupler.log").read_text().splitlines() if x.startswith(SPLIT_PREFIX))
-    return {name: float(value) for name, value in re.findall(r"(\w+)=([-0-9.eE+]+)", line)}
+    split = read_split((case / "logs/coupler.log").read_text())
+    assert split is not None, f"{case}: no '{SPLIT_PREFIX}' line"
+    return split
 
 
 def outputs(case: Path) -> dict[str, bytes]:

@@ -1,7 +1,7 @@
 """The built-in coupler's progress lines (`engine.ProgressLines`): every coupling step in a short run; in a long one
 at most `engine.PROGRESS_LINES` lines plus one per write time, each with the worst continuity residual (and its
 step's d(alpha)/dt) and the largest CFL number of the steps since the line before, so that decimating the log
-hides no bad step."""
+hides no bad step. And the closing split line (`engine.read_split`), read wherever it starts on its line."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import re
 
 import numpy as np
 
-from cfdem_collapse.coupler.engine import PROGRESS_LINES, ProgressLines
+from cfdem_collapse.coupler.engine import PROGRESS_LINES, ProgressLines, StepTimes, read_split
 from cfdem_collapse.coupler.fluid import StepReport
 from cfdem_collapse.run.progress import foam_progress
 
@@ -50,3 +50,15 @@ def test_a_long_run_prints_the_worst_step_of_each_stretch() -> None:
     assert np.allclose(parsed[:, 2], 10.0 * np.array(worst), rtol=1e-2)  # with its own step's d(alpha)/dt
     assert np.allclose(parsed[:, 3], [cfl[a:b].max() for a, b in zip(starts, due, strict=True)], rtol=1e-2)
     assert parsed[:, 1].max() == 5e-6 and parsed[:, 3].max() == 0.9  # no bad step hidden
+
+
+def test_the_split_line_is_read_behind_what_another_rank_printed() -> None:
+    """On 2 ranks rank 1's exit output (ESC[0m, unterminated) can come first on the split line's line."""
+    times = StepTimes(dem=0.3, exchange=0.05, fluid=0.2, total=0.6, cpu=0.55, steps=100)
+    line = f"{times.split()} ranks=2 fluid=root"
+    log = f"Time = 0.001  continuity 1e-10 of ddt(alpha) 0  CFL 0.01  wall 1.0 s\n\x1b[0m{line}\n\x1b[0m\n"
+    split = read_split(log)
+    assert split is not None
+    assert split["dem"] == 3.0 and split["fluid"] == 2.0 and split["cpu"] == 5.5 and split["ranks"] == 2
+    assert split["total"] == 6.0 and "overlap" not in split and "fluid=root" in line
+    assert read_split(log.replace("coupling split", "coupling")) is None
