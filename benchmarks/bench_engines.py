@@ -5,10 +5,12 @@ then the same grains are released for the same number of CFD steps by `collapse 
 and `collapse run --engine cfdem`, on 1 and on 2 MPI ranks (the cfdem case rendered with
 numerics.n_procs = 2: decomposePar, mpirun -np 2 cfdemSolverPiso -parallel). Loop times exclude
 start-up: the built-in's from its closing 'coupling split' line (wall and CPU per coupling step, and its
-parts); cfdemSolverPiso's from its log, the ExecutionTime (CPU, rank 0) and ClockTime (wall) of its last
-step minus those of its first, and its split from CFDEMcoupling's standardClock (clockModel standardClock
-in the benchmark's copy of couplingProperties: clockData/<t>/timeEval_0.txt, seconds and calls per section:
-LIGGGHTS, Coupling (which includes the LIGGGHTS run), Flow). Ratios cfdem / built-in per rank count.
+parts); cfdemSolverPiso's from its log: the ExecutionTime (CPU, rank 0) of its last step minus that of its
+first, the ClockTime (wall, whole seconds) between its first and its last tick over the steps between them
+(first to last step would be off by up to a second: 25% of a 200-step run at 20 ms per step), and its split
+from CFDEMcoupling's standardClock (clockModel standardClock in the benchmark's copy of couplingProperties:
+clockData/<t>/timeEval_0.txt, seconds and calls per section: LIGGGHTS, Coupling (which includes the LIGGGHTS
+run), Flow). Ratios cfdem / built-in per rank count.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_engines.py [cfd_steps] [resolutions...]
 
@@ -68,9 +70,15 @@ def cfdem_ms(case: Path, cfd_steps: int) -> dict[str, float]:
     """Wall and CPU ms per CFD step of cfdemSolverPiso's loop (first to last step), and standardClock's split."""
     log = (case / "logs/cfdemSolverPiso.log").read_text()
     clocks = [(float(a), float(b)) for a, b in re.findall(r"ExecutionTime = (\S+) s\s+ClockTime = (\S+) s", log)]
-    (cpu0, wall0), (cpu1, wall1) = clocks[0], clocks[-1]
-    steps = len(clocks) - 1
-    out = {"wall": 1e3 * (wall1 - wall0) / steps, "cpu": 1e3 * (cpu1 - cpu0) / steps}
+    # ClockTime counts whole seconds: time the steps between its first and its last tick, not first to last step
+    ticks = [k for k in range(1, len(clocks)) if clocks[k][1] > clocks[k - 1][1]]
+    if len(ticks) < 2:
+        raise SystemExit(f"{case}: the run is too short for ClockTime's whole seconds ({len(clocks)} steps)")
+    first, last = ticks[0], ticks[-1]
+    out = {
+        "wall": 1e3 * (clocks[last][1] - clocks[first][1]) / (last - first),
+        "cpu": 1e3 * (clocks[-1][0] - clocks[0][0]) / (len(clocks) - 1),
+    }
     evals = sorted((case / "CFD/clockData").glob("*/timeEval_0.txt"), key=lambda p: float(p.parent.name))
     if evals:  # rank 0's sections: name, seconds, calls (clockModel.C)
         for name, seconds, calls in re.findall(r"^(\w+)\t(\S+)\t(\d+)", evals[-1].read_text(), re.M):
