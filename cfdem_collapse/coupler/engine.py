@@ -89,6 +89,7 @@ __all__ = [
     "grid",
     "main",
     "run",
+    "screen_file",
     "world",
     "write_checkpoint",
     "z_split",
@@ -383,6 +384,15 @@ def z_split(n_ranks: int, nz: int, field: str = "--np") -> str:
     return f"1 1 {n_ranks}"
 
 
+def screen_file(logs: Path) -> Path:
+    """LIGGGHTS' screen file of this run: logs/liggghts_coupled.screen, or liggghts_coupled.<k>.screen when k runs
+    of the case have written one before (a resume; LIGGGHTS opens it with "w", which would empty the last run's)."""
+    k = 0
+    while (path := logs / f"liggghts_coupled{f'.{k}' if k else ''}.screen").exists():
+        k += 1
+    return path
+
+
 def world() -> Any:
     """MPI_COMM_WORLD (mpi4py), of size 1 when not launched by mpirun."""
     from mpi4py import MPI
@@ -434,7 +444,7 @@ def run(case: Path) -> None:
     n_steps, every, interval = ctx.n_cfd_steps, ctx.write_every_cfd_steps, ctx.coupling_interval
     processors = None if comm.size == 1 else z_split(comm.size, mesh.nz)
     times = coupler.times
-    log = case / "logs" / "liggghts_coupled.screen"
+    log = comm.bcast(screen_file(case / "logs") if rank0 else None)
     with coupler, Liggghts(cwd=case / "CFD", log=log, comm=comm if comm.size > 1 else None) as dem:
         dem.file(ctx.liggghts_path, processors=processors)
         dem.run(0)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import random
+import re
 import shutil
 import subprocess
 import time
@@ -150,6 +151,12 @@ def test_killed_at_random_moments_resumes_from_its_last_whole_write(
     series = finish(case, engine)
     assert [float(name) for name in write_times(case)] == pytest.approx(series["t"].iloc[1:].tolist())  # each once
     assert_like(series, uninterrupted(engine))
+    if engine == "builtin":  # each of the 4 runs kept its own LIGGGHTS screen, each with its thermo rows
+        screens = sorted((case / "logs").glob("liggghts_coupled*.screen"))
+        assert sorted(s.name for s in screens) == sorted(
+            f"liggghts_coupled{f'.{k}' if k else ''}.screen" for k in range(4)
+        )
+        assert all(re.search(r"^\s+Step\s.*\n\s+\d+\s", s.read_text(errors="replace"), re.M) for s in screens)
 
 
 def test_a_kill_between_the_fields_and_the_checkpoint_resumes_from_the_write_before(
