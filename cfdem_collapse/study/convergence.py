@@ -8,7 +8,8 @@ by least squares over every member (scipy.optimize.curve_fit; the generalised Ri
 of Roache 1998 for unequal refinement ratios, which three members determine exactly). A sequence is in
 its asymptotic range only if its finest three members r1 < r2 < r3 give a ratio (q3 - q2) / (q2 - q1) that
 some order p > 0 gives, i.e. between 0 and ln(r3 / r2) / ln(r2 / r1); a negative ratio (the finest steps
-change sign) is oscillatory convergence (Roache 1998, ch. 5), for which q_inf is the mean of the finest three
+change sign) is oscillatory convergence (Roache 1998, ch. 5), and a zero one (the finest two equal, as a
+deposit front read from binned profiles can be) a settled value: for both q_inf is the mean of the finest three
 and its uncertainty their largest distance to it; otherwise no q_inf is given and the reason says why. The
 fit is checked on the members themselves: fitted without the finest, it predicts the finest (`check`, the
 prediction minus the value), and q_inf's uncertainty is the larger of the fit's standard
@@ -126,9 +127,10 @@ def extrapolate(quantity: str, resolutions: list[float], values: list[float]) ->
     if len(np.unique(r)) < 3:
         return no_limit("fewer than three resolutions")
     ratio, bound = _richardson_ratio(r[-3:], q[-3:])
-    if ratio < 0.0:  # oscillating: Roache's oscillatory convergence, the band of the finest three
+    if ratio <= 0.0:  # oscillating (Roache's oscillatory convergence) or settled (q3 = q2): the finest three's band
         finest = q[-3:]
         limit = float(finest.mean())
+        kind = "oscillating" if ratio < 0.0 else "settled (the finest two equal)"
         return Extrapolation(
             quantity,
             rs,
@@ -137,7 +139,7 @@ def extrapolate(quantity: str, resolutions: list[float], values: list[float]) ->
             uncertainty=float(np.abs(finest - limit).max()),
             order=None,
             check=None,
-            reason=f"oscillating: the finest three within +-{np.ptp(finest) / 2 / abs(limit):.1%} of their mean",
+            reason=f"{kind}: the finest three within +-{np.ptp(finest) / 2 / abs(limit):.1%} of their mean",
         )
     if not 0.0 < ratio < bound:
         return no_limit(

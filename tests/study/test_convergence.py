@@ -57,6 +57,13 @@ def test_an_oscillating_sequence_converges_to_the_band_of_its_finest_three() -> 
     assert resolution_within(fit, 0.05) == 20.0  # 0.975 is 3.6% below the limit, 0.929 8.2%
 
 
+def test_a_sequence_whose_finest_two_are_equal_has_settled() -> None:
+    """A binned deposit front that stops moving (1.017, 1.0, 1.0): the band of the finest three, not 'no limit'."""
+    fit = extrapolate("runout_h20", RESOLUTIONS[1:], [0.893, 0.95, 1.017, 1.0, 1.0])
+    assert fit.converging and fit.order is None and fit.reason.startswith("settled")
+    assert fit.limit == pytest.approx((1.017 + 2.0) / 3) and fit.uncertainty == pytest.approx(1.017 - fit.limit)
+
+
 def test_the_committed_dry_study_is_not_converged_at_j19s_setting(tmp_path: Path) -> None:
     """accuracy_cost_free-fall, FM at h_i = 10-30 d_p: at J19's E and at E x0.1 no limit is in reach; one group
     per Young's modulus, and analyze writes the table and the figure."""
