@@ -22,6 +22,7 @@ import os
 import re
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
+from functools import cache
 from pathlib import Path
 from typing import Any, NamedTuple, Self
 
@@ -52,10 +53,20 @@ def find_library() -> str:
     return found
 
 
+@cache
+def _libc() -> ctypes.CDLL:
+    """The C library's stdio calls on LIGGGHTS' FILE streams, with their argument types."""
+    libc = ctypes.CDLL(None)
+    vp = ctypes.c_void_p
+    libc.fflush.argtypes, libc.fileno.argtypes = [vp], [vp]
+    libc.fseek.argtypes = [vp, ctypes.c_long, ctypes.c_int]
+    libc.fopen.argtypes, libc.fopen.restype = [ctypes.c_char_p, ctypes.c_char_p], vp
+    return libc
+
+
 def flush_c_stdio() -> None:
     """``fflush(NULL)``: write out every C stdio buffer of this process (LIGGGHTS' screen and log files)."""
-    libc = ctypes.CDLL(None)
-    libc.fflush(None)
+    _libc().fflush(None)
 
 
 _lib_cache: dict[str, ctypes.CDLL] = {}
@@ -220,9 +231,7 @@ class Liggghts:
             raise LiggghtsError("libliggghts' LAMMPS class does not have the layout of LIGGGHTS 3.8's lammps.h")
         if members[_SCREEN_MEMBER]:
             return
-        libc = ctypes.CDLL(None)
-        libc.fopen.argtypes, libc.fopen.restype = [ctypes.c_char_p, ctypes.c_char_p], ctypes.c_void_p
-        stream = libc.fopen(str(path).encode(), b"w")
+        stream = _libc().fopen(str(path).encode(), b"w")
         if not stream:
             raise LiggghtsError(f"cannot open the screen file {path}")
         members[_SCREEN_MEMBER] = stream
@@ -282,12 +291,11 @@ class Liggghts:
         """
         if not self._screen_owner:
             return
-        libc = ctypes.CDLL(None)
-        libc.fileno.argtypes, libc.fseek.argtypes = [ctypes.c_void_p], [ctypes.c_void_p, ctypes.c_long, ctypes.c_int]
+        libc = _libc()
         stream = ctypes.cast(self._h(), ctypes.POINTER(ctypes.c_void_p))[_SCREEN_MEMBER]
         if not stream or Path(os.readlink(f"/proc/self/fd/{libc.fileno(stream)}")) != self.log:
             raise LiggghtsError(f"LIGGGHTS' screen stream is not {self.log}: not the layout of LIGGGHTS 3.8's lammps.h")
-        libc.fflush(ctypes.c_void_p(stream))
+        libc.fflush(stream)
         with self.log.open("r+b") as screen:
             screen.seek(self._screen_compacted)
             text, self._screen_header = _compacted_screen(screen.read(), self._screen_header)
