@@ -12,7 +12,9 @@ from CFDEMcoupling's standardClock (clockModel standardClock in the benchmark's 
 clockData/<t>/timeEval_0.txt, seconds and calls per section: LIGGGHTS, Coupling (which includes the LIGGGHTS
 run), Flow). Ratios cfdem / built-in per rank count.
 
-    OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_engines.py [cfd_steps] [resolutions...]
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_engines.py [cfd_steps] [resolutions...] [--repeat=K]
+
+--repeat=K runs K pairs per rank count, the two engines alternated, and prints the median ratios.
 
 Needs `make cfdem`. The machine's core count and load average are printed: the 2-rank runs need the
 cores to themselves.
@@ -23,6 +25,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -87,8 +90,21 @@ def cfdem_ms(case: Path, cfd_steps: int) -> dict[str, float]:
     return out
 
 
+def released(case: Path, engine: str, n_procs: int, packing: Path, cfd_steps: int) -> dict[str, float]:
+    """`case` (rendered) from `packing`, run on `engine` with n_procs ranks: its ms per step (cfdemSolverPiso with
+    standardClock on)."""
+    (case / PACKING).parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(packing, case / PACKING)
+    if engine == "cfdem":
+        props = case / "CFD/constant/couplingProperties"
+        props.write_text(re.sub(r"^clockModel\s+off;", "clockModel standardClock;", props.read_text(), flags=re.M))
+    run(case, "--engine", engine, "--np", str(n_procs))
+    return builtin_ms(case, cfd_steps) if engine == "builtin" else cfdem_ms(case, cfd_steps)
+
+
 def main() -> None:
-    args = sys.argv[1:]
+    args = [a for a in sys.argv[1:] if not a.startswith("--repeat")]
+    repeats = int(next((a.split("=")[1] for a in sys.argv[1:] if a.startswith("--repeat=")), 1))
     cfd_steps = int(args[0]) if args else 200
     resolutions = [int(a) for a in args[1:]] or [10, 20]
     if find_solver() is None:
@@ -96,32 +112,32 @@ def main() -> None:
     print(f"cores {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}; {cfd_steps} CFD steps, E = {YOUNGS_MODULUS}")
     with tempfile.TemporaryDirectory() as tmp:
         for r in resolutions:
-            packing = None
+            first = Path(tmp) / f"r{r}-packing"
+            render_case(scene(r, cfd_steps, 1), first)
+            run(first, "--engine", "builtin")  # the packing (the release not timed)
             for n in (1, 2):
-                rows = {}
-                for engine in ("builtin", "cfdem"):
-                    case = Path(tmp) / f"r{r}-np{n}-{engine}"
-                    render_case(scene(r, cfd_steps, n), case)
-                    if packing is None:
-                        run(case, "--engine", engine)  # the first run also packs
-                        packing = case / PACKING
-                        run(case, "--engine", engine, "--force")  # timed without the packing
-                    else:
-                        (case / PACKING).parent.mkdir(parents=True, exist_ok=True)
-                        shutil.copy(packing, case / PACKING)
-                        if engine == "cfdem":
-                            props = case / "CFD/constant/couplingProperties"
-                            props.write_text(re.sub(r"^clockModel\s+off;", "clockModel standardClock;",
-                                                    props.read_text(), flags=re.M))  # fmt: skip
-                        run(case, "--engine", engine, "--np", str(n))
-                    rows[engine] = builtin_ms(case, cfd_steps) if engine == "builtin" else cfdem_ms(case, cfd_steps)
-                b, c = rows["builtin"], rows["cfdem"]
-                print(
-                    f"h_i = {r} d_p, np {n}: built-in {b['wall']:.2f} ms wall / {b['cpu']:.2f} ms CPU per step "
-                    f"(DEM {b['DEM']:.2f}, fluid {b['fluid']:.2f}); cfdemSolverPiso {c['wall']:.2f} / {c['cpu']:.2f} "
-                    + "".join(f", {s} {c[s]:.2f}" for s in SECTIONS if s in c)
-                    + f"; cfdem / built-in: wall {c['wall'] / b['wall']:.2f}, CPU {c['cpu'] / b['cpu']:.2f}"
-                )
+                ratios = []
+                for k in range(repeats):  # the engines alternated: the CPU's drift between runs enters both alike
+                    rows = {}
+                    for engine in ("builtin", "cfdem"):
+                        case = Path(tmp) / f"r{r}-np{n}-{engine}-{k}"
+                        render_case(scene(r, cfd_steps, n), case)
+                        rows[engine] = released(case, engine, n, first / PACKING, cfd_steps)
+                    b, c = rows["builtin"], rows["cfdem"]
+                    ratios.append((c["wall"] / b["wall"], c["cpu"] / b["cpu"]))
+                    print(
+                        f"h_i = {r} d_p, np {n}: built-in {b['wall']:.2f} ms wall / {b['cpu']:.2f} ms CPU per step "
+                        f"(DEM {b['DEM']:.2f}, fluid {b['fluid']:.2f}); cfdemSolverPiso {c['wall']:.2f} / "
+                        f"{c['cpu']:.2f}" + "".join(f", {s} {c[s]:.2f}" for s in SECTIONS if s in c)
+                        + f"; cfdem / built-in: wall {ratios[-1][0]:.2f}, CPU {ratios[-1][1]:.2f}",
+                        flush=True,
+                    )  # fmt: skip
+                if repeats > 1:
+                    wall, cpu = (statistics.median(x) for x in zip(*ratios, strict=True))
+                    print(
+                        f"h_i = {r} d_p, np {n}: median of {repeats} pairs, cfdem / built-in: "
+                        f"wall {wall:.2f}, CPU {cpu:.2f}"
+                    )
 
 
 if __name__ == "__main__":
