@@ -4,12 +4,16 @@
 checks from log.DPMFoam that the run reached its end time with every injected
 parcel still in the domain, and returns DPMFoam's wall time [s].
 
-    .venv/bin/python benchmarks/dpmfoam/run.py [--end-time 0.02] [--keep DIR]
+    .venv/bin/python benchmarks/dpmfoam/run.py [--end-time 0.02] [--keep DIR] [--repeat K]
 
 renders `presets.preset("inertial", "M", 10)` in a temporary directory,
 builds its packing with LIGGGHTS (about 1.5 min), writes the DPMFoam case,
 runs it for --end-time simulated seconds and prints the wall time, the
-parcels at the end and the DEM (collision) steps per second.
+parcels at the end and the DEM (collision) steps per second; then the
+built-in coupler on the same packing for the same time, and the ratio.
+With --repeat K, K such pairs (the built-in first in each, so that the two
+runs of a pair follow each other) and the median ratio: on a CPU whose speed
+drifts between runs one pair does not give the ratio.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from __future__ import annotations
 import argparse
 import re
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -119,11 +124,12 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--end-time", type=float, default=0.02, help="simulated time [s] (default 0.02)")
     parser.add_argument("--keep", type=Path, help="build everything in this directory and keep it")
+    parser.add_argument("--repeat", type=int, default=1, help="pairs of runs, the median ratio printed (default 1)")
     args = parser.parse_args(argv)
     scene = presets.preset("inertial", "M", 10)
     with tempfile.TemporaryDirectory(prefix="dpmfoam_bench.") as tmp:
         root = args.keep if args.keep else Path(tmp)
-        case, out = root / "IM", root / "dpmfoam"
+        case = root / "IM"
         if not (case / "DEM" / "post" / "packing.restart").is_file():
             render_case(scene, case)
             print(f"building the packing of {scene.name} (LIGGGHTS, in.liggghts_init) ...", flush=True)
@@ -136,31 +142,39 @@ def main(argv: list[str] | None = None) -> None:
                     stderr=subprocess.STDOUT,
                     check=True,
                 )
-        if out.exists():
-            shutil.rmtree(out)
-        make_dpmfoam_case(case, out, args.end_time)
-        print(f"running DPMFoam in {out} for {args.end_time:g} s ...", flush=True)
-        wall = run_dpmfoam(out)
-        log = parse_log(out / LOG)
-        our_steps = log.end_time / scene.dt
-        print(
-            f"DPMFoam: {log.end_time:.6g} s simulated in {wall:.2f} s wall "
-            f"({log.cfd_steps} CFD steps of {scene.numerics.coupling_interval * scene.dt:.4g} s)"
-        )
-        print(f"parcels: {log.parcels_end} at the end ({log.parcels_injected} injected, {log.parcels_escaped} escaped)")
-        print(
-            f"DEM (collision) steps: {log.collision_steps} ({log.collision_steps / log.cfd_steps:.2f} per CFD step, "
-            f"max {log.max_subcycles}): {log.collision_steps / wall:.1f} DEM steps/s"
-        )
-        print(
-            f"same simulated time in our DEM steps ({scene.dt:.4g} s): {our_steps:.0f}, "
-            f"i.e. {our_steps / wall:.1f} of our DEM steps per wall second"
-        )
-        ours = run_builtin(scene, case, root / "builtin", log.end_time)
-        print(
-            f"built-in coupler, same grains and simulated time: {ours:.2f} s wall; DPMFoam / built-in = "
-            f"{wall / ours:.2f}"
-        )
+        ratios = [_pair(scene, case, root, args.end_time) for _ in range(args.repeat)]
+        if args.repeat > 1:
+            print(f"median of {args.repeat} pairs: DPMFoam / built-in = {statistics.median(ratios):.2f}")
+
+
+def _pair(scene, case: Path, root: Path, end_time: float) -> float:
+    """The built-in coupler, then DPMFoam, on the case's packing for end_time; prints both, returns their ratio."""
+    out = root / "dpmfoam"
+    if out.exists():
+        shutil.rmtree(out)
+    make_dpmfoam_case(case, out, end_time)
+    ours = run_builtin(scene, case, root / "builtin", end_time)
+    print(f"running DPMFoam in {out} for {end_time:g} s ...", flush=True)
+    wall = run_dpmfoam(out)
+    log = parse_log(out / LOG)
+    our_steps = log.end_time / scene.dt
+    print(
+        f"DPMFoam: {log.end_time:.6g} s simulated in {wall:.2f} s wall "
+        f"({log.cfd_steps} CFD steps of {scene.numerics.coupling_interval * scene.dt:.4g} s)"
+    )
+    print(f"parcels: {log.parcels_end} at the end ({log.parcels_injected} injected, {log.parcels_escaped} escaped)")
+    print(
+        f"DEM (collision) steps: {log.collision_steps} ({log.collision_steps / log.cfd_steps:.2f} per CFD step, "
+        f"max {log.max_subcycles}): {log.collision_steps / wall:.1f} DEM steps/s"
+    )
+    print(
+        f"same simulated time in our DEM steps ({scene.dt:.4g} s): {our_steps:.0f}, "
+        f"i.e. {our_steps / wall:.1f} of our DEM steps per wall second"
+    )
+    print(
+        f"built-in coupler, same grains and simulated time: {ours:.2f} s wall; DPMFoam / built-in = {wall / ours:.2f}"
+    )
+    return wall / ours
 
 
 def run_builtin(scene, case: Path, out: Path, end_time: float) -> float:
