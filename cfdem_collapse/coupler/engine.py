@@ -456,10 +456,10 @@ def run(case: Path) -> None:
             report = coupler.last_report
             if rank0 and report is not None and (line := progress.add(k, t, report)) is not None:
                 print(f"{line}  wall {time.perf_counter() - clock:.1f} s", flush=True)
-                dem.compact_screen()  # LIGGGHTS' screen keeps a thermo row per progress line, not four lines per step
             if (k + 1) % every == 0 or k + 1 == n_steps:
                 written = time.perf_counter()
                 write_checkpoint(case, t, fluid if rank0 else None, dem)
+                dem.compact_screen()  # LIGGGHTS' screen keeps a thermo row per write time, not four lines per step
                 times.output += time.perf_counter() - written
             times.total = time.perf_counter() - clock
     times.cpu = time.process_time() - cpu

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -101,12 +102,12 @@ def test_collapse_on_two_ranks_keeps_every_grain_and_follows_one_rank(
     # fluid thread beside rank 0's DEM holds every rank back), and broadcasts its fields on the loop's thread
     assert "overlap=off ranks=2 fluid=root" in (cases[2] / "logs/coupler.log").read_text()
     assert split_of(cases[1])["broadcast"] == 0 < split_of(cases[2])["broadcast"]
-    # LIGGGHTS' screen (rank 0's) compacted at every progress line: no run's "Loop time" left, a thermo row per line
+    # LIGGGHTS' screen (rank 0's) compacted at every write time: no run's "Loop time" left, a thermo row per write
     for case in cases.values():
         screen = (case / "logs/liggghts_coupled.screen").read_text()
         assert "Loop time of" not in screen and "CFD Coupling established" not in screen
-        rows = [line for line in screen.splitlines() if line.split()[:1] and line.split()[0].isdigit()]
-        assert screen.count("    Step ") == 1 and len(rows) >= 6, screen[-2000:]
+        rows = [w for w in map(str.split, screen.splitlines()) if w and all(re.fullmatch(r"[-+.0-9eE]+", x) for x in w)]
+        assert screen.count("    Step ") == 1 and len(rows) == len(one) - 1, screen[-2000:]
     # the fluid beside the DEM on 2 ranks as well (CFDEM_COLLAPSE_OVERLAP=on): the same bytes
     beside = released(packed, tmp_path / "np2-beside", 2, env={OVERLAP_ENV: "on"})
     assert "overlap=on ranks=2" in (beside / "logs/coupler.log").read_text()
