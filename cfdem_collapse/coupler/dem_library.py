@@ -293,7 +293,10 @@ class Liggghts:
             return
         libc = _libc()
         stream = ctypes.cast(self._h(), ctypes.POINTER(ctypes.c_void_p))[_SCREEN_MEMBER]
-        if not stream or Path(os.readlink(f"/proc/self/fd/{libc.fileno(stream)}")) != self.log:
+        target = os.readlink(f"/proc/self/fd/{libc.fileno(stream)}") if stream else ""
+        if target == f"{self.log} (deleted)":  # removed while LIGGGHTS writes it: nothing left to compact
+            return
+        if Path(target) != self.log:
             raise LiggghtsError(f"LIGGGHTS' screen stream is not {self.log}: not the layout of LIGGGHTS 3.8's lammps.h")
         libc.fflush(stream)
         with self.log.open("r+b") as screen:

@@ -340,6 +340,10 @@ def test_compacted_screen_keeps_messages_and_the_last_thermo_row(tmp_path: Path)
                 f"marker {i}" for i in range(chunk + 1)
             ]
         assert len(rows) == 2 and [int(r[1]) for r in rows] == [2, 2]  # step, atoms
+        log.unlink()  # a screen file removed while the run goes on: the compaction passes, the run goes on
+        lmp.compact_screen()
+        lmp.run(10)
+        assert lmp.step == 610
 
 
 def test_an_error_after_a_compaction_is_still_reported(tmp_path: Path) -> None:
