@@ -155,9 +155,10 @@ class CasePaths:
     def archive(self) -> Path:
         return self.root / ARCHIVE
 
-    def log(self, name: str, attempt: int = 0) -> Path:
-        """logs/<name>.log, or logs/<name>.<attempt>.log for a command run again (resume)."""
-        return self.logs / f"{name}{f'.{attempt}' if attempt else ''}.log"
+    def log(self, name: str, attempt: int = 0, suffix: str = ".log") -> Path:
+        """logs/<name>.log, or logs/<name>.<attempt>.log for a command run again (resume); ``suffix`` for another
+        kind of log (LIGGGHTS' ``.screen``)."""
+        return self.logs / f"{name}{f'.{attempt}' if attempt else ''}{suffix}"
 
     def restarts(self) -> list[Path]:
         """The release run's restart files, oldest first."""

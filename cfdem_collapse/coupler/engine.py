@@ -384,11 +384,12 @@ def z_split(n_ranks: int, nz: int, field: str = "--np") -> str:
     return f"1 1 {n_ranks}"
 
 
-def screen_file(logs: Path) -> Path:
+def screen_file(case: Path) -> Path:
     """LIGGGHTS' screen file of this run: logs/liggghts_coupled.screen, or liggghts_coupled.<k>.screen when k runs
-    of the case have written one before (a resume; LIGGGHTS opens it with "w", which would empty the last run's)."""
+    of the case have written one before (a resume; LIGGGHTS opens it with "w", which would empty the last run's),
+    named as `CasePaths.log` names a command's logs."""
     k = 0
-    while (path := logs / f"liggghts_coupled{f'.{k}' if k else ''}.screen").exists():
+    while (path := paths.CasePaths(case).log("liggghts_coupled", k, ".screen")).exists():
         k += 1
     return path
 
@@ -444,7 +445,7 @@ def run(case: Path) -> None:
     n_steps, every, interval = ctx.n_cfd_steps, ctx.write_every_cfd_steps, ctx.coupling_interval
     processors = None if comm.size == 1 else z_split(comm.size, mesh.nz)
     times = coupler.times
-    log = comm.bcast(screen_file(case / "logs") if rank0 else None)
+    log = comm.bcast(screen_file(case) if rank0 else None)
     with coupler, Liggghts(cwd=case / "CFD", log=log, comm=comm if comm.size > 1 else None) as dem:
         dem.file(ctx.liggghts_path, processors=processors)
         dem.run(0)
